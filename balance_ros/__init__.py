@@ -1,0 +1,1 @@
+"""balance_ros: push-aware standing balance for humanoid robots (ROS 2 Jazzy)."""
