@@ -1,0 +1,211 @@
+"""Closed-loop rollouts of τ = clip(−K(x − x_d)) as compiled, differentiable CasADi functions.
+
+Physics runs at ``physics_dt`` (semi-implicit Euler, as the simulator); the controller holds
+its torque over each control period (zero-order hold).  A rollout returns the paper's cost
+Σ T(ΔxᵀQΔx + τᵀRτ), smooth penalties for leaving the joint limits and for asking more of
+the foot than the ground can give, and per-period traces for judging recovery.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from balance_ros.core.model import PushPoint, RobotModel
+from balance_ros.core.symbolic import SymbolicModel
+
+FOOT_CHECKS = ("lift_off", "slip", "cop_x", "cop_y")
+"""Names of the physical-foot margins, in the order rollouts report them."""
+
+
+@dataclass(frozen=True)
+class RolloutSettings:
+    """Timing, cost weights and penalty weights of a rollout."""
+
+    control_period: float = 0.01
+    physics_dt: float = 0.001
+    horizon: float = 4.0
+    state_weight: tuple[float, ...] = ()
+    torque_weight: tuple[float, ...] = ()
+    limit_penalty: float = 1.0e4
+    foot_penalty: float = 1.0e-2
+    friction_coefficient: float = 1.0
+
+    @property
+    def substeps(self) -> int:
+        """Physics steps per control period."""
+        return int(round(self.control_period / self.physics_dt))
+
+    @property
+    def periods(self) -> int:
+        """Control periods in the horizon."""
+        return int(round(self.horizon / self.control_period))
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """Per-period traces of one rollout: states at period starts (plus the final one)."""
+
+    time: np.ndarray
+    states: np.ndarray
+    torques: np.ndarray
+    foot_margins: np.ndarray
+    stage_costs: np.ndarray
+
+    @property
+    def cost(self) -> float:
+        """The paper's total cost of this rollout."""
+        return float(self.stage_costs.sum())
+
+
+@dataclass(eq=False)
+class RolloutFactory:
+    """Builds and caches compiled rollout functions for one model and settings."""
+
+    model: RobotModel
+    settings: RolloutSettings
+    _sym: SymbolicModel = field(init=False)
+
+    def __post_init__(self) -> None:
+        self._sym = SymbolicModel(self.model)
+        n = self.model.nq
+        if len(self.settings.state_weight) != 2 * n or len(self.settings.torque_weight) != n:
+            raise ValueError(f"cost weights need {2 * n} state and {n} torque entries")
+
+    def _integrate(
+        self, x: ca.SX, tau: ca.SX, force: ca.SX, point: ca.SX, push_joint: int,
+    ) -> tuple[tuple[ca.SX, ca.SX], ca.SX, ca.SX]:
+        """Hold τ over one control period: end (q, v), foot penalty integral, worst foot margins."""
+        model, st, sym = self.model, self.settings, self._sym
+        foot = model.foot_limits(st.friction_coefficient)
+        n = model.nq
+        q, v = x[:n], x[n:]
+        margins = None
+        foot_violation = 0
+        for _ in range(st.substeps):
+            fext = {push_joint: sym.push_wrench(q, force, push_joint, point)}
+            accel, root = sym.forward(q, v, tau, fext)
+            fz = root[2]
+            sub = ca.vertcat(
+                -fz,
+                ca.sqrt(root[0] ** 2 + root[1] ** 2 + 1e-9) - foot.friction_coefficient * fz,
+                ca.sqrt(root[4] ** 2 + 1e-9) - foot.cop_half_length * fz,
+                ca.sqrt(root[3] ** 2 + 1e-9) - foot.cop_half_width * fz,
+            )
+            margins = sub if margins is None else ca.fmax(margins, sub)
+            foot_violation += st.physics_dt * ca.sumsqr(ca.fmax(sub, 0))
+            v = v + st.physics_dt * accel
+            q = q + st.physics_dt * v
+        return (q, v), foot_violation, margins
+
+    @functools.cache
+    def open_loop_period(self, push_joint: int) -> ca.Function:
+        """One control period with a held torque: (x, τ, force, point) -> x'."""
+        nx, n = self.model.nx, self.model.nq
+        x, tau = ca.SX.sym("x", nx), ca.SX.sym("tau", n)
+        force, point = ca.SX.sym("force", 3), ca.SX.sym("point", 3)
+        (q, v), _, _ = self._integrate(x, tau, force, point, push_joint)
+        return ca.Function("open_loop_period", [x, tau, force, point], [ca.vertcat(q, v)])
+
+    @functools.cache
+    def period_function(self, push_joint: int) -> ca.Function:
+        """One control period: (x, K, x_d, force, point) -> (x', cost, limits, foot, τ, margins)."""
+        model, st = self.model, self.settings
+        n, nx = model.nq, model.nx
+        x = ca.SX.sym("x", nx)
+        gains = ca.SX.sym("K", n, nx)
+        desired = ca.SX.sym("xd", nx)
+        force = ca.SX.sym("force", 3)
+        point = ca.SX.sym("point", 3)
+        limit = ca.DM(model.effort_limit)
+        error = x - desired
+        tau = ca.fmin(ca.fmax(-gains @ error, -limit), limit)
+        cost = st.control_period * (
+            ca.dot(error, ca.DM(st.state_weight) * error) + ca.dot(tau, ca.DM(st.torque_weight) * tau)
+        )
+        (q, v), foot_violation, margins = self._integrate(x, tau, force, point, push_joint)
+        upper, lower = ca.DM(model.position_upper), ca.DM(model.position_lower)
+        limits = st.control_period * ca.sumsqr(ca.fmax(q - upper, 0) + ca.fmax(lower - q, 0))
+        return ca.Function(
+            f"period_{push_joint}",
+            [x, gains, desired, force, point],
+            [ca.vertcat(q, v), cost, limits, foot_violation, tau, margins],
+            ["x", "K", "xd", "force", "point"],
+            ["x_next", "cost", "limits", "foot", "tau", "margins"],
+        )
+
+    @functools.cache
+    def _horizon_function(self, push_joint: int) -> ca.Function:
+        n_periods = self.settings.periods
+        return self.period_function(push_joint).mapaccum("horizon", n_periods)
+
+    @functools.cache
+    def objective(self, push_joint: int, n_initial: int) -> ca.Function:
+        """Total penalised cost over ``n_initial`` rollouts and its gradient in K.
+
+        Inputs: K (nu × nx), x_d, X0 (nx × n_initial), force profile (3 × periods), point.
+        Outputs: J, dJ/dK, paper cost, limit penalty, foot penalty.
+        """
+        model, st = self.model, self.settings
+        n, nx, periods = model.nq, model.nx, st.periods
+        gains = ca.MX.sym("K", n, nx)
+        desired = ca.MX.sym("xd", nx)
+        starts = ca.MX.sym("X0", nx, n_initial)
+        profile = ca.MX.sym("profile", 3, periods)
+        point = ca.MX.sym("point", 3)
+        horizon = self._horizon_function(push_joint)
+        cost = limits = foot = 0
+        for i in range(n_initial):
+            out = horizon(
+                x=starts[:, i], K=ca.repmat(gains, 1, periods), xd=ca.repmat(desired, 1, periods),
+                force=profile, point=ca.repmat(point, 1, periods),
+            )
+            cost += ca.sum2(out["cost"])
+            limits += ca.sum2(out["limits"])
+            foot += ca.sum2(out["foot"])
+        total = cost + st.limit_penalty * limits + st.foot_penalty * foot
+        return ca.Function(
+            f"objective_{push_joint}_{n_initial}",
+            [gains, desired, starts, profile, point],
+            [total, ca.gradient(total, gains), cost, limits, foot],
+            ["K", "xd", "X0", "profile", "point"],
+            ["J", "dJ", "cost", "limits", "foot"],
+            {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O2"], "verbose": False}},
+        )
+
+    @functools.cache
+    def simulator(self, push_joint: int) -> ca.Function:
+        """Per-period traces of one rollout (compiled)."""
+        model, st = self.model, self.settings
+        n, nx, periods = model.nq, model.nx, st.periods
+        gains = ca.MX.sym("K", n, nx)
+        desired = ca.MX.sym("xd", nx)
+        start = ca.MX.sym("x0", nx)
+        profile = ca.MX.sym("profile", 3, periods)
+        point = ca.MX.sym("point", 3)
+        out = self._horizon_function(push_joint)(
+            x=start, K=ca.repmat(gains, 1, periods), xd=ca.repmat(desired, 1, periods),
+            force=profile, point=ca.repmat(point, 1, periods),
+        )
+        return ca.Function(
+            f"simulate_{push_joint}",
+            [gains, desired, start, profile, point],
+            [ca.horzcat(start, out["x_next"]), out["tau"], out["margins"], out["cost"]],
+            ["K", "xd", "x0", "profile", "point"],
+            ["X", "U", "margins", "costs"],
+            {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O2"], "verbose": False}},
+        )
+
+    def simulate(
+        self, gains: np.ndarray, desired: np.ndarray, start: np.ndarray,
+        profile: np.ndarray, point: PushPoint,
+    ) -> Trajectory:
+        """Roll out one closed loop and return its traces."""
+        out = self.simulator(point.joint_id)(gains, desired, start, profile, point.local_point)
+        states, torques, margins, costs = (np.array(o) for o in out)
+        time = np.arange(states.shape[1]) * self.settings.control_period
+        return Trajectory(time, states, torques, margins, costs.ravel())
+
