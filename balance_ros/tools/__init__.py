@@ -1,0 +1,1 @@
+"""Developer command-line tools: gain-table optimisation, reports and the demo."""

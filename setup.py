@@ -1,0 +1,55 @@
+"""Build script of the balance_ros ament_python package."""
+import os
+from pathlib import Path
+
+from setuptools import find_packages, setup
+
+PACKAGE = 'balance_ros'
+HERE = Path(__file__).resolve().parent
+
+# Directories installed as-is into share/balance_ros/, keeping their subdirectories.
+SHARE_DIRS = ('gain_tables', 'config', 'urdf', 'bags', 'launch')
+
+# Every executable of the package, one 'name = module:function' line each:
+# developer tools run from balance_ros.tools, ROS node executables (`ros2 run balance_ros <name>`)
+# from balance_ros.nodes.
+CONSOLE_SCRIPTS = [
+    'balance-optimize = balance_ros.tools.optimize:main',
+    'balance-report = balance_ros.tools.report:main',
+]
+
+
+def share_data_files(*top_dirs: str) -> list[tuple[str, list[str]]]:
+    """Map each file under top_dirs to share/<PACKAGE>/<its directory>; absent or empty dirs give nothing."""
+    entries = []
+    for top in top_dirs:
+        for directory, subdirs, files in os.walk(HERE / top):
+            subdirs.sort()
+            if files:
+                rel_dir = Path(directory).relative_to(HERE)
+                entries.append((
+                    str(Path('share') / PACKAGE / rel_dir),
+                    [str(rel_dir / name) for name in sorted(files)],
+                ))
+    return entries
+
+
+setup(
+    name=PACKAGE,
+    version='0.1.0',
+    packages=find_packages(exclude=['test', 'test.*']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
+        (f'share/{PACKAGE}', ['package.xml']),
+        *share_data_files(*SHARE_DIRS),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='balance_ros maintainers',
+    maintainer_email='balance-ros@robotics-lab.org',
+    description='Push-aware humanoid standing balance: gain-scheduled full-state feedback.',
+    license='Apache-2.0',
+    python_requires='>=3.10',
+    tests_require=['pytest'],
+    entry_points={'console_scripts': CONSOLE_SCRIPTS},
+)
