@@ -11,6 +11,8 @@ from catkin_pkg.package import parse_package
 
 PACKAGE = 'balance_ros'
 SHARE_DIRS = ('config', 'urdf', 'gain_tables', 'bags', 'launch')
+# Top-level repository entries that the colcon build reads.
+BUILD_INPUTS = ('package.xml', 'setup.py', 'setup.cfg', 'resource', PACKAGE, *SHARE_DIRS)
 BUILD_TIMEOUT_S = 600
 
 # Runs setup.py with setuptools.setup replaced, printing the keyword arguments it was given.
@@ -34,12 +36,13 @@ def console_script_names(repo_root: Path) -> list[str]:
 
 
 def package_files(repo_root: Path) -> list[Path]:
-    """Tracked and untracked-but-not-ignored files of the repository, relative to its root."""
+    """Build inputs (tracked, or untracked and not ignored), relative to the repository root."""
     out = subprocess.run(
         ['git', 'ls-files', '-z', '--cached', '--others', '--exclude-standard'],
         cwd=repo_root, capture_output=True, text=True, check=True, timeout=60,
     ).stdout
-    return sorted({Path(p) for p in out.split('\0') if p and (repo_root / p).is_file()})
+    paths = {Path(p) for p in out.split('\0') if p}
+    return sorted(p for p in paths if p.parts[0] in BUILD_INPUTS and (repo_root / p).is_file())
 
 
 def share_files(repo_root: Path) -> list[Path]:
