@@ -112,16 +112,27 @@ class RobotModel:
                 return PushPoint(jid, link, np.asarray(local, dtype=float), float(height))
         raise ModelError(f"{self.urdf_path}: no link of the head chain lies at height {height:.4f} m")
 
+    @property
+    def foot_joint_mask(self) -> np.ndarray:
+        """1.0 for joints attached to the foot (the root's children), else 0.0; by joint index."""
+        mask = np.zeros(self.nq)
+        for j in range(1, self.pin_model.njoints):
+            if self.pin_model.parents[j] == 0:
+                mask[self.pin_model.joints[j].idx_v] = 1.0
+        return mask
+
+    @property
+    def weight(self) -> float:
+        """Body weight (N)."""
+        return self.total_mass * GRAVITY
+
     def foot_limits(self, friction_coefficient: float = 1.0) -> FootLimits:
         """Physical foot whose CoP bound is the root joints' torque cap at body weight.
 
         The paper caps the ankle torque "to prevent the foot from tilting": that cap divided by
         body weight is the distance from the ankle to the edge of the sole.
         """
-        weight = self.total_mass * GRAVITY
-        root_joints = [j for j in range(1, self.pin_model.njoints) if self.pin_model.parents[j] == 0]
-        caps = [self.effort_limit[self.pin_model.joints[j].idx_v] for j in root_joints]
-        half = float(min(caps)) / weight
+        half = float(np.min(self.effort_limit[self.foot_joint_mask > 0])) / self.weight
         return FootLimits(friction_coefficient, half, half)
 
     def _frame_id(self, frame: str) -> int:

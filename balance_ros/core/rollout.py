@@ -9,16 +9,27 @@ the foot than the ground can give, and per-period traces for judging recovery.
 from __future__ import annotations
 
 import functools
+import tempfile
 from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
 
+from balance_ros.core.control import control_torque, effort_bounds
 from balance_ros.core.model import PushPoint, RobotModel
 from balance_ros.core.symbolic import SymbolicModel
 
 FOOT_CHECKS = ("lift_off", "slip", "cop_x", "cop_y")
 """Names of the physical-foot margins, in the order rollouts report them."""
+
+_JIT_DIRECTORY = tempfile.TemporaryDirectory(prefix="balance_ros_jit_")
+_COMPILED = {
+    "jit": True,
+    "compiler": "shell",
+    "jit_cleanup": False,
+    "jit_options": {"flags": ["-O2"], "verbose": False, "cleanup": False, "directory": _JIT_DIRECTORY.name},
+}
+"""CasADi options: compile with the system C compiler, temporaries in a private directory."""
 
 
 @dataclass(frozen=True)
@@ -33,6 +44,7 @@ class RolloutSettings:
     limit_penalty: float = 1.0e4
     foot_penalty: float = 1.0e-2
     friction_coefficient: float = 1.0
+    cop_margin: float = 0.95
 
     @property
     def substeps(self) -> int:
@@ -47,10 +59,15 @@ class RolloutSettings:
 
 @dataclass(frozen=True)
 class Trajectory:
-    """Per-period traces of one rollout: states at period starts (plus the final one)."""
+    """Per-period traces of one rollout: states at period starts (plus the final one).
+
+    ``foot_load`` is the foot's normal force over body weight as last measured before each
+    period, the input of the foot-aware torque clip.
+    """
 
     time: np.ndarray
     states: np.ndarray
+    foot_load: np.ndarray
     torques: np.ndarray
     foot_margins: np.ndarray
     stage_costs: np.ndarray
@@ -77,8 +94,12 @@ class RolloutFactory:
 
     def _integrate(
         self, x: ca.SX, tau: ca.SX, force: ca.SX, point: ca.SX, push_joint: int,
-    ) -> tuple[tuple[ca.SX, ca.SX], ca.SX, ca.SX]:
-        """Hold τ over one control period: end (q, v), foot penalty integral, worst foot margins."""
+    ) -> tuple[tuple[ca.SX, ca.SX], ca.SX, ca.SX, ca.SX]:
+        """Hold τ over one control period.
+
+        Returns the end (q, v), the foot penalty integral, the worst foot margins and the
+        last foot load (normal force over body weight) a sensor would have read.
+        """
         model, st, sym = self.model, self.settings, self._sym
         foot = model.foot_limits(st.friction_coefficient)
         n = model.nq
@@ -99,7 +120,7 @@ class RolloutFactory:
             foot_violation += st.physics_dt * ca.sumsqr(ca.fmax(sub, 0))
             v = v + st.physics_dt * accel
             q = q + st.physics_dt * v
-        return (q, v), foot_violation, margins
+        return (q, v), foot_violation, margins, fz / model.weight
 
     @functools.cache
     def open_loop_period(self, push_joint: int) -> ca.Function:
@@ -107,32 +128,38 @@ class RolloutFactory:
         nx, n = self.model.nx, self.model.nq
         x, tau = ca.SX.sym("x", nx), ca.SX.sym("tau", n)
         force, point = ca.SX.sym("force", 3), ca.SX.sym("point", 3)
-        (q, v), _, _ = self._integrate(x, tau, force, point, push_joint)
+        (q, v), _, _, _ = self._integrate(x, tau, force, point, push_joint)
         return ca.Function("open_loop_period", [x, tau, force, point], [ca.vertcat(q, v)])
 
     @functools.cache
     def period_function(self, push_joint: int) -> ca.Function:
-        """One control period: (x, K, x_d, force, point) -> (x', cost, limits, foot, τ, margins)."""
+        """One control period: (s, K, x_d, force, point) -> (s', cost, limits, foot, τ, margins).
+
+        s is the state x followed by the last measured foot load.
+        """
         model, st = self.model, self.settings
         n, nx = model.nq, model.nx
-        x = ca.SX.sym("x", nx)
+        augmented = ca.SX.sym("s", nx + 1)
+        x, load = augmented[:nx], augmented[nx]
         gains = ca.SX.sym("K", n, nx)
         desired = ca.SX.sym("xd", nx)
         force = ca.SX.sym("force", 3)
         point = ca.SX.sym("point", 3)
-        limit = ca.DM(model.effort_limit)
+        bounds = effort_bounds(
+            ca.DM(model.effort_limit), ca.DM(model.foot_joint_mask), load, st.cop_margin, ca.fmin, ca.fmax,
+        )
+        tau = control_torque(gains, x, desired, bounds, ca.fmin, ca.fmax)
         error = x - desired
-        tau = ca.fmin(ca.fmax(-gains @ error, -limit), limit)
         cost = st.control_period * (
             ca.dot(error, ca.DM(st.state_weight) * error) + ca.dot(tau, ca.DM(st.torque_weight) * tau)
         )
-        (q, v), foot_violation, margins = self._integrate(x, tau, force, point, push_joint)
+        (q, v), foot_violation, margins, load_next = self._integrate(x, tau, force, point, push_joint)
         upper, lower = ca.DM(model.position_upper), ca.DM(model.position_lower)
         limits = st.control_period * ca.sumsqr(ca.fmax(q - upper, 0) + ca.fmax(lower - q, 0))
         return ca.Function(
             f"period_{push_joint}",
-            [x, gains, desired, force, point],
-            [ca.vertcat(q, v), cost, limits, foot_violation, tau, margins],
+            [augmented, gains, desired, force, point],
+            [ca.vertcat(q, v, load_next), cost, limits, foot_violation, tau, margins],
             ["x", "K", "xd", "force", "point"],
             ["x_next", "cost", "limits", "foot", "tau", "margins"],
         )
@@ -160,7 +187,7 @@ class RolloutFactory:
         cost = limits = foot = 0
         for i in range(n_initial):
             out = horizon(
-                x=starts[:, i], K=ca.repmat(gains, 1, periods), xd=ca.repmat(desired, 1, periods),
+                x=ca.vertcat(starts[:, i], 1.0), K=ca.repmat(gains, 1, periods), xd=ca.repmat(desired, 1, periods),
                 force=profile, point=ca.repmat(point, 1, periods),
             )
             cost += ca.sum2(out["cost"])
@@ -173,7 +200,7 @@ class RolloutFactory:
             [total, ca.gradient(total, gains), cost, limits, foot],
             ["K", "xd", "X0", "profile", "point"],
             ["J", "dJ", "cost", "limits", "foot"],
-            {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O2"], "verbose": False}},
+            _COMPILED,
         )
 
     @functools.cache
@@ -186,17 +213,18 @@ class RolloutFactory:
         start = ca.MX.sym("x0", nx)
         profile = ca.MX.sym("profile", 3, periods)
         point = ca.MX.sym("point", 3)
+        start_augmented = ca.vertcat(start, 1.0)
         out = self._horizon_function(push_joint)(
-            x=start, K=ca.repmat(gains, 1, periods), xd=ca.repmat(desired, 1, periods),
+            x=start_augmented, K=ca.repmat(gains, 1, periods), xd=ca.repmat(desired, 1, periods),
             force=profile, point=ca.repmat(point, 1, periods),
         )
         return ca.Function(
             f"simulate_{push_joint}",
             [gains, desired, start, profile, point],
-            [ca.horzcat(start, out["x_next"]), out["tau"], out["margins"], out["cost"]],
+            [ca.horzcat(start_augmented, out["x_next"]), out["tau"], out["margins"], out["cost"]],
             ["K", "xd", "x0", "profile", "point"],
             ["X", "U", "margins", "costs"],
-            {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O2"], "verbose": False}},
+            _COMPILED,
         )
 
     def simulate(
@@ -205,7 +233,8 @@ class RolloutFactory:
     ) -> Trajectory:
         """Roll out one closed loop and return its traces."""
         out = self.simulator(point.joint_id)(gains, desired, start, profile, point.local_point)
-        states, torques, margins, costs = (np.array(o) for o in out)
-        time = np.arange(states.shape[1]) * self.settings.control_period
-        return Trajectory(time, states, torques, margins, costs.ravel())
+        augmented, torques, margins, costs = (np.array(o) for o in out)
+        time = np.arange(augmented.shape[1]) * self.settings.control_period
+        nx = self.model.nx
+        return Trajectory(time, augmented[:nx], augmented[nx], torques, margins, costs.ravel())
 

@@ -1,0 +1,252 @@
+"""Recovery benchmark: the largest push each controller recovers from, by both criteria.
+
+Three controllers of the form τ = clip(−K(x − x_d)) are compared on sagittal pushes at the
+head, starting from upright rest with the push beginning at t = 0:
+
+- ``lqr_upright``: the upright LQR gains; x_d is upright for an impulse and the push's
+  zero-torque lean for a constant push;
+- ``lqr_equilibrium``: LQR designed at each push's own equilibrium (the upright LQR for an
+  impulse, whose equilibrium is upright);
+- ``scheduled``: the gain tables' K and x_d looked up for the push (paper II-C).
+
+A controller that has no gains for a push (no equilibrium within the joint limits) counts
+as not recovering from it.  Rollouts run over SETTLE_HORIZON so that "at rest at the end"
+is judged well after the push response.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import multiprocessing
+from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+
+from balance_ros.core.config import load_optimize_config
+from balance_ros.core.equilibrium import equilibrium
+from balance_ros.core.errors import EquilibriumError
+from balance_ros.core.evaluation import judge
+from balance_ros.core.gain_table import GainTable, load_table
+from balance_ros.core.lqr import lqr_gains
+from balance_ros.core.model import RobotModel
+from balance_ros.core.push import Push, PushKind, force_profile
+from balance_ros.core.rollout import RolloutFactory, Trajectory
+
+SETTLE_HORIZON = 6.0
+"""Rollout length (s) of the benchmark, long enough to judge that the robot came to rest."""
+CASES: dict[str, tuple[PushKind, float]] = {
+    "impulse_forward": (PushKind.IMPULSE, 0.0),
+    "impulse_backward": (PushKind.IMPULSE, math.pi),
+    "constant_forward": (PushKind.CONSTANT, 0.0),
+    "constant_backward": (PushKind.CONSTANT, math.pi),
+}
+"""Benchmark cases: push kind and direction (0 forward, π backward), all at the head."""
+CONTROLLERS = ("lqr_upright", "lqr_equilibrium", "scheduled")
+CRITERIA = ("paper", "physical")
+RESOLUTION = {PushKind.IMPULSE: 0.1, PushKind.CONSTANT: 0.5}
+"""Bisection resolution: N·s for impulses, N for constant pushes."""
+UPPER = {PushKind.IMPULSE: 30.0, PushKind.CONSTANT: 120.0}
+"""Largest push size scanned; well above every reference limit."""
+COARSE_STEPS = 10
+"""The coarse scan steps by this many resolutions (1 N·s, 5 N)."""
+
+
+class Controller(Protocol):
+    """Gains and desired state for a push."""
+
+    def __call__(self, push: Push) -> tuple[np.ndarray, np.ndarray]:
+        """(K, x_d) for ``push``; raises EquilibriumError when the controller has none."""
+
+
+def push_equilibrium(model: RobotModel, push: Push) -> tuple[np.ndarray, np.ndarray]:
+    """Desired state and held force of a push: upright and no force for an impulse,
+    the zero-torque lean under the push's force for a constant push."""
+    if push.kind is PushKind.IMPULSE:
+        return np.zeros(model.nx), np.zeros(3)
+    force = push.world_force()
+    lean = equilibrium(model, force, model.push_point(push.height))
+    return np.concatenate([lean, np.zeros(model.nq)]), force
+
+
+class UprightLqr:
+    """Fixed upright LQR gains, aimed at the push's equilibrium."""
+
+    def __init__(self, factory: RolloutFactory) -> None:
+        self.factory = factory
+        model = factory.model
+        self.gains = lqr_gains(factory, np.zeros(model.nx), np.zeros(3), model.push_point(model.head_height()))
+
+    def __call__(self, push: Push) -> tuple[np.ndarray, np.ndarray]:
+        return self.gains, push_equilibrium(self.factory.model, push)[0]
+
+
+class EquilibriumLqr(UprightLqr):
+    """LQR designed at each push's equilibrium."""
+
+    def __call__(self, push: Push) -> tuple[np.ndarray, np.ndarray]:
+        if push.kind is PushKind.IMPULSE:
+            return super().__call__(push)
+        desired, force = push_equilibrium(self.factory.model, push)
+        return lqr_gains(self.factory, desired, force, self.factory.model.push_point(push.height)), desired
+
+
+class Scheduled:
+    """Gain-table lookup: the impulse table for impulses, the constant table for constant pushes."""
+
+    def __init__(self, tables: dict[PushKind, GainTable]) -> None:
+        self.tables = tables
+
+    def __call__(self, push: Push) -> tuple[np.ndarray, np.ndarray]:
+        found = self.tables[push.kind].lookup(push.size, push.height, push.direction)
+        return found.gains, found.desired
+
+
+def run_push(factory: RolloutFactory, controller: Controller, push: Push) -> Trajectory:
+    """Roll out ``controller`` over the factory's horizon from upright rest, the push moved to t = 0."""
+    model, st = factory.model, factory.settings
+    push = replace(push, start=0.0)
+    gains, desired = controller(push)
+    profile = force_profile([push], st.control_period, st.periods)
+    return factory.simulate(gains, desired, np.zeros(model.nx), profile, model.push_point(push.height))
+
+
+def recovers(factory: RolloutFactory, controller: Controller, push: Push, criterion: str) -> bool:
+    """Whether the robot recovers from ``push`` by ``criterion`` ('paper' or 'physical')."""
+    if criterion not in CRITERIA:
+        raise ValueError(f"criterion must be one of {CRITERIA}, not {criterion!r}")
+    try:
+        trajectory = run_push(factory, controller, push)
+    except EquilibriumError:
+        return False
+    return getattr(judge(factory.model, trajectory), criterion)
+
+
+def largest_recovered(
+    factory: RolloutFactory, controller: Controller, kind: PushKind, height: float, direction: float,
+    criterion: str, resolution: float, upper: float,
+) -> float:
+    """The largest recovered push size, to ``resolution``.
+
+    Sizes are scanned upward on a coarse grid (the resolution, then every COARSE_STEPS
+    resolutions: 1 N·s / 5 N at the default resolutions) up to ``upper`` until the first
+    push that does not recover by ``criterion``; the last success and that failure are then
+    bisected on multiples of the resolution.  The result v is the largest push such that
+    every coarse-grid push below it recovered and the bisection bracket closes: v recovers,
+    v + resolution does not.  Recovery need not be monotonic in size, so a larger push
+    above the first failure may recover too; it is not counted.  Returns 0 when the
+    smallest push fails and the largest grid size when nothing up to ``upper`` fails.
+    """
+    def ok(units: int) -> bool:
+        size = round(units * resolution, 9)
+        return recovers(factory, controller, Push(kind, size, height, direction), criterion)
+
+    top = int(math.floor(upper / resolution + 1e-9))
+    grid = sorted({1, *range(COARSE_STEPS, top + 1, COARSE_STEPS), top})
+    success = 0
+    for units in grid:
+        if not ok(units):
+            failure = units
+            break
+        success = units
+    else:
+        return round(success * resolution, 9)
+    while failure - success > 1:
+        middle = (success + failure) // 2
+        if ok(middle):
+            success = middle
+        else:
+            failure = middle
+    return round(success * resolution, 9)
+
+
+@dataclass(frozen=True, eq=False)
+class Bench:
+    """What a benchmark run needs: the long-horizon rollout factory, the tables, the controllers."""
+
+    factory: RolloutFactory
+    tables: dict[PushKind, GainTable]
+    controllers: dict[str, Controller]
+
+    @property
+    def head(self) -> float:
+        """Height (m) of the head, where every benchmark push acts."""
+        return self.factory.model.head_height()
+
+
+def load_bench(config_path: str | Path) -> Bench:
+    """The config's model, rollout settings (horizon SETTLE_HORIZON) and shipped tables."""
+    config = load_optimize_config(config_path)
+    model = config.load_model()
+    factory = RolloutFactory(model, replace(config.rollout, horizon=SETTLE_HORIZON))
+    tables = {kind: load_table(config.table(kind).output, model) for kind in PushKind}
+    controllers: dict[str, Controller] = {
+        "lqr_upright": UprightLqr(factory), "lqr_equilibrium": EquilibriumLqr(factory), "scheduled": Scheduled(tables),
+    }
+    return Bench(factory, tables, controllers)
+
+
+def case_limits(bench: Bench, case: str, controller: str) -> dict[str, float]:
+    """Largest recovered head push of one case by one controller, by each criterion."""
+    kind, direction = CASES[case]
+    return {
+        criterion: largest_recovered(
+            bench.factory, bench.controllers[controller], kind, bench.head, direction, criterion,
+            RESOLUTION[kind], UPPER[kind],
+        )
+        for criterion in CRITERIA
+    }
+
+
+def table_build_seconds(tables: Iterable[GainTable]) -> float:
+    """How long the tables took to build: the sum of their provenance 'build_seconds'."""
+    return round(sum(float(t.provenance.get("build_seconds", math.nan)) for t in tables), 1)
+
+
+_cached_bench = functools.cache(load_bench)
+
+
+def _job(config_path: str, case: str, controller: str) -> dict[str, float]:
+    return case_limits(_cached_bench(config_path), case, controller)
+
+
+def _outcomes(
+    config_path: str, bench: Bench, jobs: list[tuple[str, str]], workers: int,
+) -> Iterator[tuple[tuple[str, str], dict[str, float]]]:
+    if workers <= 1:
+        for job in jobs:
+            yield job, case_limits(bench, *job)
+        return
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(min(workers, len(jobs)), mp_context=context) as pool:
+        futures = {pool.submit(_job, config_path, *job): job for job in jobs}
+        for future in as_completed(futures):
+            yield futures[future], future.result()
+
+
+def run_benchmark(
+    config_path: str | Path, cases: Iterable[str] = tuple(CASES), workers: int = 1,
+    progress: Callable[[], None] = lambda: None,
+) -> dict[str, Any]:
+    """The benchmark result: ``{case: {controller: {criterion: size}}, "table_build_seconds": s}``.
+
+    ``cases`` picks a subset of CASES; with ``workers`` > 1 the (case, controller) jobs run
+    in that many spawned processes.  ``progress`` is called once per finished job.
+    """
+    cases = list(cases)
+    unknown = set(cases) - set(CASES)
+    if unknown:
+        raise ValueError(f"unknown benchmark case(s) {sorted(unknown)}; known: {list(CASES)}")
+    bench = load_bench(config_path)
+    jobs = [(case, controller) for case in cases for controller in CONTROLLERS]
+    found: dict[tuple[str, str], dict[str, float]] = {}
+    for job, limits in _outcomes(str(config_path), bench, jobs, workers):
+        found[job] = limits
+        progress()
+    result: dict[str, Any] = {case: {c: found[(case, c)] for c in CONTROLLERS} for case in cases}
+    result["table_build_seconds"] = table_build_seconds(bench.tables.values())
+    return result

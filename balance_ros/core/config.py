@@ -1,0 +1,175 @@
+"""Offline configuration: the file that says how gain tables are made (``config/optimize_*.yaml``).
+
+Paths in the file are relative to the file itself.  Every field is validated on load and
+errors name the file and the field.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from balance_ros.core.errors import ConfigError
+from balance_ros.core.model import RobotModel, load_model
+from balance_ros.core.optimize import OptimizerSettings
+from balance_ros.core.push import PushKind
+from balance_ros.core.rollout import RolloutSettings
+
+
+@dataclass(frozen=True)
+class TableSpec:
+    """One table to build: push kind, output file and grid axes."""
+
+    kind: PushKind
+    output: Path
+    sizes: tuple[float, ...]
+    heights: tuple[float, ...]
+    directions: tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class OptimizeConfig:
+    """Everything ``balance-optimize`` needs."""
+
+    path: Path
+    urdf: Path
+    push_frame: str
+    rollout: RolloutSettings
+    optimizer: OptimizerSettings
+    tables: tuple[TableSpec, ...]
+    workers: int
+
+    def load_model(self) -> RobotModel:
+        """The robot model named by the config."""
+        return load_model(self.urdf, self.push_frame)
+
+    def table(self, kind: PushKind) -> TableSpec:
+        """The spec of the table of a push kind."""
+        for spec in self.tables:
+            if spec.kind is kind:
+                return spec
+        raise ConfigError(f"{self.path}: no {kind.value} table configured")
+
+
+def _settings(cls: type, raw: Any, where: str) -> Any:
+    if not isinstance(raw, dict):
+        raise ConfigError(f"{where}: must be a mapping")
+    known = {f.name: f for f in fields(cls)}
+    unknown = set(raw) - set(known)
+    if unknown:
+        raise ConfigError(f"{where}: unknown field(s) {sorted(unknown)}; known: {sorted(known)}")
+    values = {}
+    for name, value in raw.items():
+        values[name] = _coerce(known[name].default, value, f"{where}.{name}")
+    try:
+        return cls(**values)
+    except TypeError as exc:
+        raise ConfigError(f"{where}: {exc}") from exc
+
+
+def _coerce(default: Any, value: Any, where: str) -> Any:
+    """Convert a YAML value to the type of the field's default (floats, ints, nested tuples)."""
+    try:
+        if isinstance(default, bool):
+            if not isinstance(value, bool):
+                raise TypeError
+            return value
+        if isinstance(default, int):
+            if isinstance(value, bool) or float(value) != int(float(value)):
+                raise TypeError
+            return int(float(value))
+        if isinstance(default, float):
+            if isinstance(value, bool):
+                raise TypeError
+            return float(value)
+        if isinstance(default, tuple):
+            if not isinstance(value, list):
+                raise TypeError
+            return tuple(_coerce((), v, where) if isinstance(v, list) else _coerce(0.0, v, where) for v in value)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{where}: {value!r} is not a valid {type(default).__name__}") from exc
+    return value
+
+
+def _axis(raw: Any, where: str, head: float) -> tuple[float, ...]:
+    """A list of numbers, or {start, stop, step}; the word 'head' stands for the head height."""
+    if isinstance(raw, dict):
+        try:
+            start, stop, step = float(raw["start"]), float(raw["stop"]), float(raw["step"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ConfigError(f"{where}: a range needs numeric start, stop and step") from exc
+        if step <= 0 or stop < start:
+            raise ConfigError(f"{where}: range needs step > 0 and stop >= start")
+        return tuple(float(v) for v in np.round(np.arange(start, stop + step / 2, step), 9))
+    if not isinstance(raw, list) or not raw:
+        raise ConfigError(f"{where}: must be a non-empty list or a {{start, stop, step}} range")
+    values = []
+    for v in raw:
+        if v == "head":
+            values.append(head)
+        elif isinstance(v, (int, float)):
+            values.append(float(v))
+        else:
+            raise ConfigError(f"{where}: {v!r} is not a number")
+    if any(b <= a for a, b in zip(values, values[1:])):
+        raise ConfigError(f"{where}: values must be strictly increasing")
+    return tuple(values)
+
+
+def load_optimize_config(path: str | Path) -> OptimizeConfig:
+    """Read and validate an optimisation config file."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"{path}: config file not found")
+    try:
+        doc = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: not valid YAML ({exc})") from exc
+    if not isinstance(doc, dict):
+        raise ConfigError(f"{path}: must be a mapping")
+    for key in ("model", "rollout", "optimizer", "tables"):
+        if key not in doc:
+            raise ConfigError(f"{path}: missing section '{key}'")
+    base = path.parent
+    model_doc = doc["model"]
+    if not isinstance(model_doc, dict) or "urdf" not in model_doc:
+        raise ConfigError(f"{path}: model needs 'urdf'")
+    urdf = (base / model_doc["urdf"]).resolve()
+    push_frame = str(model_doc.get("push_frame", "head"))
+    model = load_model(urdf, push_frame)
+    rollout = _settings(RolloutSettings, doc["rollout"], f"{path}: rollout")
+    if len(rollout.state_weight) != model.nx or len(rollout.torque_weight) != model.nq:
+        raise ConfigError(
+            f"{path}: rollout weights need {model.nx} state and {model.nq} torque entries for {model.name}"
+        )
+    optimizer = _settings(OptimizerSettings, doc["optimizer"], f"{path}: optimizer")
+    if not isinstance(doc["tables"], list) or not doc["tables"]:
+        raise ConfigError(f"{path}: tables must be a non-empty list")
+    tables = []
+    head = model.head_height()
+    for i, raw in enumerate(doc["tables"]):
+        where = f"{path}: tables[{i}]"
+        if not isinstance(raw, dict):
+            raise ConfigError(f"{where}: must be a mapping")
+        try:
+            kind = PushKind(raw.get("kind"))
+        except ValueError as exc:
+            raise ConfigError(f"{where}: kind must be 'impulse' or 'constant'") from exc
+        if "output" not in raw:
+            raise ConfigError(f"{where}: missing 'output'")
+        sizes = _axis(raw.get("sizes"), f"{where}.sizes", head)
+        if sizes[0] < 0:
+            raise ConfigError(f"{where}.sizes: sizes must be >= 0 (directions give the sign)")
+        tables.append(TableSpec(
+            kind, (base / raw["output"]).resolve(), sizes,
+            _axis(raw.get("heights"), f"{where}.heights", head),
+            _axis(raw.get("directions"), f"{where}.directions", head),
+        ))
+    workers = doc.get("workers", 2)
+    if not isinstance(workers, int) or workers < 1:
+        raise ConfigError(f"{path}: workers must be a positive integer")
+    return OptimizeConfig(path, urdf, push_frame, rollout, optimizer, tuple(tables), workers)

@@ -1,0 +1,200 @@
+"""Per-push gain optimisation (paper II-B, II-C) with bounded, smooth continuation.
+
+For one push, the 2n² … n·2n gains of τ = clip(−K(x − x_d)) minimise the paper's total cost
+over the rollouts of that push (one from upright rest for an impulse; five from postures
+spread between upright and the equilibrium for a constant push), plus penalties for leaving
+the joint limits and for overloading the foot.  SciPy's SLSQP runs on gains scaled by their
+bounds with the exact gradient of the compiled rollout.  Each push size is seeded with the
+previous size's optimum and pulled towards it by a small smoothness term, so a table's gains
+are smooth curves in push size instead of a scatter of nearly-equal local minima.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+
+import numpy as np
+import scipy.optimize
+
+from balance_ros.core.equilibrium import equilibrium
+from balance_ros.core.evaluation import Verdict, judge
+from balance_ros.core.gain_table import TableEntry
+from balance_ros.core.lqr import lqr_gains
+from balance_ros.core.model import PushPoint
+from balance_ros.core.push import Push, PushKind, force_profile
+from balance_ros.core.rollout import RolloutFactory
+
+
+@dataclass(frozen=True)
+class OptimizerSettings:
+    """How gains are optimised and bounded."""
+
+    gain_bound_factor: float = 10.0
+    smoothness_weight: float = 1.0e-3
+    max_iterations: int = 200
+    tolerance: float = 1.0e-9
+    constant_initial_states: int = 5
+    seed_torque_scales: tuple[tuple[float, ...], ...] = ()
+
+
+@dataclass(frozen=True)
+class Problem:
+    """One push to optimise for: its rollouts' start states, desired state and force profile."""
+
+    push: Push
+    point: PushPoint
+    desired: np.ndarray
+    starts: np.ndarray
+    profile: np.ndarray
+
+
+@dataclass(frozen=True)
+class EntryResult:
+    """An optimised table entry."""
+
+    gains: np.ndarray
+    cost: float
+    converged: bool
+    iterations: int
+    verdict: Verdict
+    message: str
+
+
+def gain_bounds(lqr: np.ndarray, factor: float) -> np.ndarray:
+    """Elementwise bound on |K|: ``factor`` × the upright LQR's largest gain in each block.
+
+    Blocks are (torque row) × (positions | velocities), so every gain mapping joint angles
+    to one joint's torque shares one bound, and likewise for velocities.
+    """
+    n = lqr.shape[1] // 2
+    bounds = np.empty_like(lqr)
+    for block in (slice(0, n), slice(n, 2 * n)):
+        bounds[:, block] = factor * np.max(np.abs(lqr[:, block]), axis=1, keepdims=True)
+    return bounds
+
+
+def make_problem(
+    factory: RolloutFactory, push: Push, desired: np.ndarray, n_constant_starts: int,
+) -> Problem:
+    """The rollouts that define a push's cost (paper II-C)."""
+    model, st = factory.model, factory.settings
+    point = model.push_point(push.height)
+    profile = force_profile([push], st.control_period, st.periods)
+    if push.kind is PushKind.IMPULSE:
+        starts = np.zeros((model.nx, 1))
+    else:
+        fractions = np.linspace(0.0, 1.0, n_constant_starts, endpoint=False)
+        starts = np.outer(desired, fractions)
+        starts[model.nq:] = 0.0
+    return Problem(push, point, np.asarray(desired, dtype=float), starts, profile)
+
+
+def evaluate(factory: RolloutFactory, problem: Problem, gains: np.ndarray) -> tuple[float, Verdict]:
+    """Paper cost over the problem's rollouts and the worst verdict among them."""
+    total, worst = 0.0, Verdict(True, True, "recovered")
+    for start in problem.starts.T:
+        trajectory = factory.simulate(gains, problem.desired, start, problem.profile, problem.point)
+        total += trajectory.cost
+        verdict = judge(factory.model, trajectory)
+        if (verdict.paper, verdict.physical) < (worst.paper, worst.physical):
+            worst = verdict
+    return total, worst
+
+
+def optimize_entry(
+    factory: RolloutFactory, problem: Problem, seed: np.ndarray, bounds: np.ndarray,
+    settings: OptimizerSettings,
+) -> EntryResult:
+    """SLSQP on K/bounds from ``seed``, regularised towards it."""
+    objective = factory.objective(problem.point.joint_id, problem.starts.shape[1])
+    args = (problem.desired, problem.starts, problem.profile, problem.point.local_point)
+    theta_seed = np.clip(seed / bounds, -1.0, 1.0).ravel()
+    scale = max(float(objective(seed, *args)[0]), 1e-9)
+    weight = settings.smoothness_weight
+
+    def fun(theta: np.ndarray) -> tuple[float, np.ndarray]:
+        gains = theta.reshape(bounds.shape) * bounds
+        value, grad = (np.array(v) for v in objective(gains, *args)[:2])
+        delta = theta - theta_seed
+        return (
+            value.item() / scale + weight * float(delta @ delta),
+            (grad * bounds).ravel() / scale + 2.0 * weight * delta,
+        )
+
+    result = scipy.optimize.minimize(
+        fun, theta_seed, jac=True, method="SLSQP", bounds=[(-1.0, 1.0)] * theta_seed.size,
+        options={"maxiter": settings.max_iterations, "ftol": settings.tolerance},
+    )
+    gains = result.x.reshape(bounds.shape) * bounds
+    cost, verdict = evaluate(factory, problem, gains)
+    return EntryResult(gains, cost, bool(result.success), int(result.nit), verdict, str(result.message))
+
+
+def _rank(result: EntryResult) -> tuple[bool, bool, float]:
+    return (result.verdict.paper, result.verdict.physical, -result.cost)
+
+
+def lqr_seeds(factory: RolloutFactory, desired: np.ndarray, force: np.ndarray, point: PushPoint,
+              settings: OptimizerSettings) -> list[np.ndarray]:
+    """LQR gains at a push's equilibrium for the paper's R and each scaled R (alternative basins)."""
+    seeds = [lqr_gains(factory, desired, force, point)]
+    for scales in settings.seed_torque_scales:
+        weights = tuple(w * k for w, k in zip(factory.settings.torque_weight, scales))
+        variant = RolloutFactory(factory.model, replace(factory.settings, torque_weight=weights))
+        seeds.append(lqr_gains(variant, desired, force, point))
+    return seeds
+
+
+def optimize_series(
+    factory: RolloutFactory, kind: PushKind, sizes: list[float], height: float, direction: float,
+    bounds: np.ndarray, settings: OptimizerSettings, progress: Callable[[], None] = lambda: None,
+) -> list[TableEntry]:
+    """Optimise one table row (fixed height and direction) over increasing push sizes.
+
+    Each size starts from the previous size's optimum; where that does not recover, the LQR
+    seeds at the push's equilibrium are tried too and the best recovering result is kept.
+    Past two sizes in a row that nothing recovers (the fall boundary) only the continuation
+    seed is tried, so the entries beyond the boundary stay cheap.
+    Size 0 gets the smallest optimised push's gains: with nothing to recover from its cost
+    is zero for any gains, and for small pushes the optimum does not depend on the size.
+    """
+    model = factory.model
+    point = model.push_point(height)
+    entries: list[TableEntry] = []
+    previous: np.ndarray | None = None
+    failures = 0
+    for size in sorted(sizes):
+        if size == 0:
+            progress()
+            continue
+        push = Push(kind, size, height, direction)
+        force = push.world_force()
+        if kind is PushKind.CONSTANT:
+            desired = np.concatenate([equilibrium(model, force, point), np.zeros(model.nq)])
+        else:
+            desired = np.zeros(model.nx)
+            force = np.zeros(3)
+        problem = make_problem(factory, push, desired, settings.constant_initial_states)
+        seeds = lqr_seeds(factory, desired, force, point, settings)
+        best = optimize_entry(factory, problem, seeds[0] if previous is None else previous, bounds, settings)
+        if not best.verdict.physical and failures < 2:
+            for seed in seeds if previous is not None else seeds[1:]:
+                candidate = optimize_entry(factory, problem, seed, bounds, settings)
+                best = max(best, candidate, key=_rank)
+        entries.append(
+            TableEntry(size, height, direction, best.gains, desired, best.cost, best.converged,
+                       best.verdict.paper, best.verdict.physical, best.verdict.reason)
+        )
+        if best.verdict.paper:
+            previous, failures = best.gains, 0
+        else:
+            failures += 1
+        progress()
+    if 0 in sizes and entries:
+        first = entries[0]
+        entries.insert(0, TableEntry(
+            0.0, height, direction, first.gains, np.zeros(model.nx), 0.0, True, True, True,
+            f"no push: gains of the {first.size:g} push (small-push optimum is size-independent)",
+        ))
+    return entries

@@ -1,0 +1,156 @@
+"""balance-optimize: regenerate gain tables from a config file (``config/optimize_*.yaml``).
+
+Each table row (a push kind, height and direction) is one continuation over push sizes;
+rows run in parallel worker processes, with one progress bar over all entries.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import functools
+import multiprocessing
+import platform
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from datetime import datetime, timezone
+from pathlib import Path
+
+import casadi
+import numpy as np
+import pinocchio
+import scipy
+from tqdm import tqdm
+
+from balance_ros.core.config import OptimizeConfig, TableSpec, load_optimize_config
+from balance_ros.core.errors import BalanceError
+from balance_ros.core.gain_table import GainTable, TableEntry
+from balance_ros.core.lqr import lqr_gains
+from balance_ros.core.model import file_checksum
+from balance_ros.core.optimize import gain_bounds, optimize_series
+from balance_ros.core.push import PushKind
+from balance_ros.core.rollout import RolloutFactory
+
+BOUND_REASON = (
+    "|K| <= gain_bound_factor x the upright LQR's largest gain of the same torque row and "
+    "block (positions or velocities): at a 100 Hz loop higher gains turn encoder and "
+    "velocity noise into torque chatter that saturates the actuators, and unbounded "
+    "continuation runs away to 1e4-1e6 gains of nearly equal cost that no hardware could run."
+)
+
+
+@functools.cache
+def _setup(config_path: str) -> tuple[OptimizeConfig, RolloutFactory, np.ndarray, np.ndarray]:
+    config = load_optimize_config(config_path)
+    model = config.load_model()
+    factory = RolloutFactory(model, config.rollout)
+    head = model.push_point(model.head_height())
+    lqr = lqr_gains(factory, np.zeros(model.nx), np.zeros(3), head)
+    return config, factory, lqr, gain_bounds(lqr, config.optimizer.gain_bound_factor)
+
+
+def _row(config_path: str, kind: str, height: float, direction: float, ticks: object) -> list[TableEntry]:
+    config, factory, _, bounds = _setup(config_path)
+    push_kind = PushKind(kind)
+    spec = config.table(push_kind)
+    return optimize_series(
+        factory, push_kind, list(spec.sizes), height, direction, bounds, config.optimizer,
+        progress=lambda: ticks.put(1),
+    )
+
+
+def build_tables(config: OptimizeConfig, kinds: list[PushKind], workers: int) -> dict[PushKind, GainTable]:
+    """Optimise every row of the requested tables; returns them (not yet saved)."""
+    specs = [config.table(kind) for kind in kinds]
+    rows = [(spec, h, d) for spec in specs for h in spec.heights for d in spec.directions]
+    total = sum(len(spec.sizes) for spec, _, _ in rows)
+    results: dict[tuple[PushKind, float, float], list[TableEntry]] = {}
+    started = time.perf_counter()
+    context = multiprocessing.get_context("spawn")
+    with context.Manager() as manager, ProcessPoolExecutor(workers, mp_context=context) as pool:
+        ticks = manager.Queue()
+        futures = {
+            pool.submit(_row, str(config.path), spec.kind.value, h, d, ticks): (spec.kind, h, d)
+            for spec, h, d in rows
+        }
+        with tqdm(total=total, unit="entry", desc="optimising gains", file=sys.stderr) as bar:
+            pending = set(futures)
+            while pending:
+                while not ticks.empty():
+                    ticks.get()
+                    bar.update()
+                done = {f for f in pending if f.done()}
+                for future in done:
+                    results[futures[future]] = future.result()
+                pending -= done
+                time.sleep(0.1)
+            while not ticks.empty():
+                ticks.get()
+                bar.update()
+    seconds = time.perf_counter() - started
+    return {spec.kind: _assemble(config, spec, results, seconds) for spec in specs}
+
+
+def _assemble(
+    config: OptimizeConfig, spec: TableSpec, results: dict[tuple[PushKind, float, float], list[TableEntry]],
+    seconds: float,
+) -> GainTable:
+    _, factory, lqr, bounds = _setup(str(config.path))
+    model = factory.model
+    entries = [e for h in spec.heights for d in spec.directions for e in results[(spec.kind, h, d)]]
+    provenance = {
+        "command": "balance-optimize " + config.path.name,
+        "config": config.path.name,
+        "config_sha256": file_checksum(config.path),
+        "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "build_seconds": round(seconds, 1),
+        "machine": platform.platform(),
+        "versions": {"casadi": casadi.__version__, "pinocchio": pinocchio.__version__, "scipy": scipy.__version__},
+        "rollout": dataclasses.asdict(config.rollout),
+        "optimizer": dataclasses.asdict(config.optimizer),
+        "method": "SLSQP on K / bound with exact CasADi gradients; continuation over size; "
+                  "LQR seeds at the equilibrium where continuation does not recover",
+        "lqr_upright": lqr.tolist(),
+        "gain_bounds": bounds.tolist(),
+        "gain_bound_reason": BOUND_REASON,
+    }
+    return GainTable(
+        kind=spec.kind, model_name=model.name, urdf=model.urdf_path.name, urdf_sha256=model.checksum,
+        joints=model.joint_names, states=model.state_names, sizes=np.array(spec.sizes),
+        heights=np.array(spec.heights), directions=np.array(spec.directions),
+        control_period=config.rollout.control_period, state_weight=config.rollout.state_weight,
+        torque_weight=config.rollout.torque_weight, provenance=provenance, entries=tuple(entries),
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command-line entry point."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("config", type=Path, help="optimisation config, e.g. config/optimize_sagittal.yaml")
+    parser.add_argument("--kind", choices=[k.value for k in PushKind], action="append",
+                        help="build only this table (repeatable; default: all configured)")
+    parser.add_argument("--workers", type=int, help="worker processes (default: the config's)")
+    parser.add_argument("--output-dir", type=Path, help="write tables here instead of the config's paths")
+    args = parser.parse_args(argv)
+    try:
+        config = load_optimize_config(args.config)
+        kinds = [PushKind(k) for k in args.kind] if args.kind else [s.kind for s in config.tables]
+        tables = build_tables(config, kinds, args.workers or config.workers)
+        for kind, table in tables.items():
+            output = config.table(kind).output
+            if args.output_dir:
+                args.output_dir.mkdir(parents=True, exist_ok=True)
+                output = args.output_dir / output.name
+            table.save(output)
+            recovered = sum(e.recovered_paper for e in table.entries)
+            print(f"{output}: {len(table.entries)} entries, {recovered} recover (paper criterion), "
+                  f"built in {table.provenance['build_seconds']} s")
+    except BalanceError as exc:
+        print(f"balance-optimize: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

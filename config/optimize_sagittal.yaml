@@ -1,0 +1,41 @@
+# How the shipped sagittal gain tables are made:
+#   balance-optimize config/optimize_sagittal.yaml
+# Paths are relative to this file. "head" in a height list stands for the head height (1.4918 m).
+model:
+  urdf: ../urdf/sagittal.urdf
+  push_frame: head
+
+# Rollouts: 1 ms semi-implicit Euler physics, torques held over each 10 ms control period.
+# Cost per period T (x - x_d)' Q (x - x_d) + T tau' R tau with Q = I4, R = 0.02 I2 (paper II-B).
+rollout:
+  control_period: 0.01
+  physics_dt: 0.001
+  horizon: 4.0
+  state_weight: [1.0, 1.0, 1.0, 1.0]
+  torque_weight: [0.02, 0.02]
+  limit_penalty: 1.0e4      # x T x (rad beyond a joint limit)^2
+  foot_penalty: 1.0e2       # x dt x (N or Nm beyond a physical-foot bound)^2
+  friction_coefficient: 1.0
+  cop_margin: 0.95          # ankle clip = 50 Nm x measured load x this margin
+
+optimizer:
+  gain_bound_factor: 10.0   # |K| <= 10 x the upright LQR's largest gain of its torque row and block
+  smoothness_weight: 1.0e-2 # pull towards the previous size's optimum (scaled gains)
+  max_iterations: 120
+  tolerance: 1.0e-9
+  constant_initial_states: 5
+  seed_torque_scales: [[1.0, 0.1]]  # extra LQR seed with a cheaper hip: the hip-strategy basin
+
+tables:
+  - kind: impulse
+    output: ../gain_tables/sagittal_impulse.json
+    sizes: [0, 0.5, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16]
+    heights: [0.5, 1.1, head]
+    directions: [0.0, 3.141592653589793]
+  - kind: constant
+    output: ../gain_tables/sagittal_constant.json
+    sizes: [0, 2.5, 5, 10, 15, 20, 25, 30, 35, 40, 45, 50, 55, 60, 65, 70]
+    heights: [0.5, 1.1, head]
+    directions: [0.0, 3.141592653589793]
+
+workers: 2
