@@ -1,0 +1,134 @@
+"""The suite's topic names and how values are packed into standard messages (ROS-free).
+
+Pushes travel as wrenches: a horizontal force F (world frame) acting on the body at height h
+has, about the sole origin, the moment p × F with p = (0, 0, h), so (F, M) encodes size,
+direction and height in a plain ``geometry_msgs/WrenchStamped``.  Gain matrices travel as
+``std_msgs/Float64MultiArray`` whose two layout dimensions are labelled with the effort and
+state names; the push estimate is a ``Float64MultiArray`` whose one dimension is labelled
+with its field names.  Nodes only convert these to and from messages.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from balance_ros.core.errors import ConfigError
+from balance_ros.core.push import PushKind
+
+CLOCK = "/clock"
+JOINT_STATES = "/joint_states"
+FOOT_WRENCH = "/foot/wrench"
+PUSH_REQUEST = "/push/request"
+PUSH_APPLIED = "/push/applied"
+PUSH_ESTIMATE = "/push/estimate"
+PUSH_ESTIMATE_WRENCH = "/push/estimate/wrench"
+GAINS = "/gain_scheduler/gains"
+DESIRED_STATE = "/gain_scheduler/desired_state"
+EFFORT_COMMANDS = "/effort_controller/commands"
+DIAGNOSTICS = "/diagnostics"
+RESET_SERVICE = "/simulator/reset"
+
+SUITE_TOPICS: dict[str, str] = {
+    CLOCK: "rosgraph_msgs/msg/Clock",
+    JOINT_STATES: "sensor_msgs/msg/JointState",
+    FOOT_WRENCH: "geometry_msgs/msg/WrenchStamped",
+    PUSH_REQUEST: "geometry_msgs/msg/WrenchStamped",
+    PUSH_APPLIED: "geometry_msgs/msg/WrenchStamped",
+    PUSH_ESTIMATE: "std_msgs/msg/Float64MultiArray",
+    PUSH_ESTIMATE_WRENCH: "geometry_msgs/msg/WrenchStamped",
+    GAINS: "std_msgs/msg/Float64MultiArray",
+    DESIRED_STATE: "sensor_msgs/msg/JointState",
+    EFFORT_COMMANDS: "std_msgs/msg/Float64MultiArray",
+    DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
+}
+"""Every topic of the suite and its type: what the recorder records by default."""
+
+
+@dataclass(frozen=True)
+class PushWrench:
+    """A horizontal push as size (N), height (m) and direction (rad), or no push."""
+
+    force: float
+    height: float
+    direction: float
+
+    def to_wrench(self) -> tuple[np.ndarray, np.ndarray]:
+        """Force (world) and moment about the sole origin."""
+        f = self.force * np.array([math.cos(self.direction), -math.sin(self.direction), 0.0])
+        return f, np.cross(np.array([0.0, 0.0, self.height]), f)
+
+    @staticmethod
+    def from_wrench(force: np.ndarray, moment: np.ndarray, min_force: float = 1e-9) -> PushWrench:
+        """Invert :meth:`to_wrench`; below ``min_force`` the push is zero (height 0)."""
+        f = np.asarray(force, dtype=float)
+        m = np.asarray(moment, dtype=float)
+        if not (np.all(np.isfinite(f)) and np.all(np.isfinite(m))):
+            raise ConfigError(f"push wrench is not finite: force {f}, moment {m}")
+        size = float(math.hypot(f[0], f[1]))
+        if size < min_force:
+            return PushWrench(0.0, 0.0, 0.0)
+        # M = h ez × F = h (-Fy, Fx, 0)  =>  h = (M · (ez × F)) / |F|²
+        height = float((-m[0] * f[1] + m[1] * f[0]) / size**2)
+        return PushWrench(size, height, float(math.atan2(-f[1], f[0])))
+
+
+def gain_labels(joints: tuple[str, ...], states: tuple[str, ...]) -> tuple[str, str]:
+    """Layout labels of a gains message: ``efforts=a,b`` and ``states=a.position,…``."""
+    return "efforts=" + ",".join(joints), "states=" + ",".join(states)
+
+
+def parse_gain_labels(labels: tuple[str, str]) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """Effort and state names from a gains message's layout labels."""
+    names = []
+    for label, prefix in zip(labels, ("efforts=", "states=")):
+        if not label.startswith(prefix):
+            raise ConfigError(f"gains layout label {label!r} does not start with {prefix!r}")
+        names.append(tuple(label[len(prefix):].split(",")))
+    return names[0], names[1]
+
+
+ESTIMATE_FIELDS = ("stamp", "kind", "size", "height", "direction", "force", "impulse", "elapsed")
+"""Fields of the push estimate, in order: source stamp (s), kind (0 none, 1 impulse,
+2 constant), size (N·s for impulses, N for constant pushes), height (m), direction (rad),
+current force (N), impulse so far (N·s), time since onset (s)."""
+ESTIMATE_LABEL = "push=" + ",".join(ESTIMATE_FIELDS)
+KIND_CODES = {None: 0.0, PushKind.IMPULSE: 1.0, PushKind.CONSTANT: 2.0}
+
+
+@dataclass(frozen=True)
+class PushEstimate:
+    """What the estimator believes about the current (or last) push."""
+
+    stamp: float
+    kind: PushKind | None
+    size: float
+    height: float
+    direction: float
+    force: float
+    impulse: float
+    elapsed: float
+
+    def to_array(self) -> list[float]:
+        """Values in ESTIMATE_FIELDS order."""
+        return [self.stamp, KIND_CODES[self.kind], self.size, self.height, self.direction,
+                self.force, self.impulse, self.elapsed]
+
+    @staticmethod
+    def from_array(label: str, values: list[float]) -> PushEstimate:
+        """Decode by the layout label, so field order is never assumed."""
+        if not label.startswith("push="):
+            raise ConfigError(f"push estimate label {label!r} does not start with 'push='")
+        names = label[len("push="):].split(",")
+        if len(names) != len(values) or set(ESTIMATE_FIELDS) - set(names):
+            raise ConfigError(f"push estimate has fields {names} and {len(values)} values")
+        field = dict(zip(names, values))
+        if not all(math.isfinite(v) for v in field.values()):
+            raise ConfigError(f"push estimate has non-finite values: {field}")
+        kinds = {code: kind for kind, code in KIND_CODES.items()}
+        if field["kind"] not in kinds:
+            raise ConfigError(f"push estimate kind {field['kind']} is not 0, 1 or 2")
+        return PushEstimate(field["stamp"], kinds[field["kind"]], field["size"], field["height"],
+                            field["direction"], field["force"], field["impulse"], field["elapsed"])

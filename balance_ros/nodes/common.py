@@ -1,0 +1,147 @@
+"""Plumbing shared by the balance_ros nodes: parameters into settings, data paths, QoS,
+diagnostics reported once per episode, and the standard ``main``.
+
+Every node's settings are a frozen dataclass from :mod:`balance_ros.core.settings`; each
+field becomes a declared ROS parameter with its default and its documentation, and the
+dataclass validates the values (a bad value stops the node with a message naming it).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import signal
+import sys
+from collections.abc import Callable, Iterable
+from pathlib import Path
+from typing import Any, TypeVar
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from balance_ros.core.errors import BalanceError
+
+T = TypeVar("T")
+
+RELIABLE = QoSProfile(
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,
+    history=HistoryPolicy.KEEP_LAST, depth=100,
+)
+"""QoS of every balance_ros topic: reliable, so lockstep runs lose nothing."""
+LATCHED = QoSProfile(
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    history=HistoryPolicy.KEEP_LAST, depth=1,
+)
+"""QoS for values a late subscriber still needs (the current gains and desired state)."""
+
+OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
+
+
+def _parameter_value(value: Any) -> Any:
+    return list(value) if isinstance(value, tuple) else value
+
+
+def read_settings(node: Node, cls: type[T]) -> T:
+    """Declare one parameter per settings field (default, doc) and build the settings."""
+    values = {}
+    for field in dataclasses.fields(cls):
+        descriptor = ParameterDescriptor(description=field.metadata.get("doc", ""))
+        default = field.default if field.default is not dataclasses.MISSING else field.default_factory()
+        value = node.declare_parameter(field.name, _parameter_value(default), descriptor).value
+        values[field.name] = tuple(value) if isinstance(value, list) else value
+    return cls(**values)
+
+
+def package_root() -> Path:
+    """Where data files live: the installed share directory, else the source tree."""
+    try:
+        from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+
+        return Path(get_package_share_directory("balance_ros"))
+    except (ImportError, LookupError, OSError, PackageNotFoundError):
+        return Path(__file__).resolve().parents[2]
+
+
+def resolve_path(path: str) -> Path:
+    """An absolute path as is; a relative one against the package's data root."""
+    candidate = Path(os.path.expanduser(path))
+    return candidate if candidate.is_absolute() else package_root() / candidate
+
+
+class Diagnostics:
+    """Publishes a node's health on /diagnostics: each problem once when it starts and once
+    when it clears (an episode), plus a 1 Hz summary of what is active."""
+
+    def __init__(self, node: Node, name: str | None = None) -> None:
+        self._node = node
+        self._name = name or node.get_name()
+        self._publisher = node.create_publisher(DiagnosticArray, "/diagnostics", RELIABLE)
+        self._active: dict[str, tuple[int, str]] = {}
+        self.episodes: dict[str, int] = {}
+        node.create_timer(1.0, self._summary)
+
+    def problem(self, key: str, level: int, message: str, **values: Any) -> None:
+        """Report a problem; repeated reports of an active problem are not republished."""
+        if key in self._active:
+            return
+        self._active[key] = (level, message)
+        self.episodes[key] = self.episodes.get(key, 0) + 1
+        log = self._node.get_logger().error if level >= ERROR else self._node.get_logger().warning
+        log(f"{key}: {message}")
+        self._publish([(level, f"{key}: {message}", values)])
+
+    def clear(self, key: str, message: str = "recovered") -> None:
+        """End a problem's episode (published once)."""
+        if self._active.pop(key, None) is not None:
+            self._node.get_logger().info(f"{key}: {message}")
+            self._publish([(OK, f"{key}: {message}", {})])
+
+    def is_active(self, key: str) -> bool:
+        """Whether a problem is in an open episode."""
+        return key in self._active
+
+    def _summary(self) -> None:
+        if not self._active:
+            self._publish([(OK, "ok", {})])
+        else:
+            self._publish([(lvl, f"{key}: {msg}", {}) for key, (lvl, msg) in self._active.items()])
+
+    def _publish(self, statuses: Iterable[tuple[int, str, dict[str, Any]]]) -> None:
+        array = DiagnosticArray()
+        array.header.stamp = self._node.get_clock().now().to_msg()
+        for level, message, values in statuses:
+            status = DiagnosticStatus(level=bytes([level]), name=self._name, message=message,
+                                      hardware_id="balance_ros")
+            status.values = [KeyValue(key=str(k), value=str(v)) for k, v in values.items()]
+            array.status.append(status)
+        self._publisher.publish(array)
+
+
+def run(make_node: Callable[[], Node], argv: list[str] | None = None) -> int:
+    """Standard node main: init, build, spin until SIGINT/SIGTERM, clean shutdown.
+
+    A BalanceError while building the node (bad parameter, bad file) is printed and exits 2.
+    """
+    rclpy.init(args=argv if argv is not None else sys.argv)
+    signal.signal(signal.SIGTERM, lambda *_: rclpy.try_shutdown())
+    node = None
+    try:
+        node = make_node()
+        rclpy.spin(node)
+    except BalanceError as exc:
+        print(f"{sys.argv[0]}: {exc}", file=sys.stderr)
+        return 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            close = getattr(node, "close", None)
+            if close is not None:
+                close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
