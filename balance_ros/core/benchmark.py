@@ -16,11 +16,8 @@ is judged well after the push response.
 
 from __future__ import annotations
 
-import functools
 import math
-import multiprocessing
-from collections.abc import Callable, Iterable, Iterator
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Protocol
@@ -29,7 +26,7 @@ import numpy as np
 
 from balance_ros.core.config import load_optimize_config
 from balance_ros.core.equilibrium import equilibrium
-from balance_ros.core.errors import EquilibriumError
+from balance_ros.core.errors import EquilibriumError, TableError
 from balance_ros.core.evaluation import judge
 from balance_ros.core.gain_table import GainTable, load_table
 from balance_ros.core.lqr import lqr_gains
@@ -141,9 +138,11 @@ def largest_recovered(
     above the first failure may recover too; it is not counted.  Returns 0 when the
     smallest push fails and the largest grid size when nothing up to ``upper`` fails.
     """
+    def size(units: int) -> float:
+        return round(units * resolution, 9)
+
     def ok(units: int) -> bool:
-        size = round(units * resolution, 9)
-        return recovers(factory, controller, Push(kind, size, height, direction), criterion)
+        return recovers(factory, controller, Push(kind, size(units), height, direction), criterion)
 
     top = int(math.floor(upper / resolution + 1e-9))
     grid = sorted({1, *range(COARSE_STEPS, top + 1, COARSE_STEPS), top})
@@ -154,14 +153,14 @@ def largest_recovered(
             break
         success = units
     else:
-        return round(success * resolution, 9)
+        return size(success)
     while failure - success > 1:
         middle = (success + failure) // 2
         if ok(middle):
             success = middle
         else:
             failure = middle
-    return round(success * resolution, 9)
+    return size(success)
 
 
 @dataclass(frozen=True, eq=False)
@@ -203,50 +202,37 @@ def case_limits(bench: Bench, case: str, controller: str) -> dict[str, float]:
 
 
 def table_build_seconds(tables: Iterable[GainTable]) -> float:
-    """How long the tables took to build: the sum of their provenance 'build_seconds'."""
-    return round(sum(float(t.provenance.get("build_seconds", math.nan)) for t in tables), 1)
+    """How long the tables took to build: the sum of their provenance 'build_seconds'.
 
-
-_cached_bench = functools.cache(load_bench)
-
-
-def _job(config_path: str, case: str, controller: str) -> dict[str, float]:
-    return case_limits(_cached_bench(config_path), case, controller)
-
-
-def _outcomes(
-    config_path: str, bench: Bench, jobs: list[tuple[str, str]], workers: int,
-) -> Iterator[tuple[tuple[str, str], dict[str, float]]]:
-    if workers <= 1:
-        for job in jobs:
-            yield job, case_limits(bench, *job)
-        return
-    context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(min(workers, len(jobs)), mp_context=context) as pool:
-        futures = {pool.submit(_job, config_path, *job): job for job in jobs}
-        for future in as_completed(futures):
-            yield futures[future], future.result()
+    One balance-optimize run building several tables records its whole wall time in each
+    of them, so each run (config checksum and build time) is counted once.
+    """
+    runs = {}
+    for table in tables:
+        if "build_seconds" not in table.provenance:
+            raise TableError(f"{table.path}: provenance has no 'build_seconds'")
+        seconds = float(table.provenance["build_seconds"])
+        runs[(table.provenance.get("config_sha256"), seconds)] = seconds
+    return round(sum(runs.values()), 1)
 
 
 def run_benchmark(
-    config_path: str | Path, cases: Iterable[str] = tuple(CASES), workers: int = 1,
-    progress: Callable[[], None] = lambda: None,
+    config_path: str | Path, cases: Iterable[str] = tuple(CASES), progress: Callable[[], None] = lambda: None,
 ) -> dict[str, Any]:
     """The benchmark result: ``{case: {controller: {criterion: size}}, "table_build_seconds": s}``.
 
-    ``cases`` picks a subset of CASES; with ``workers`` > 1 the (case, controller) jobs run
-    in that many spawned processes.  ``progress`` is called once per finished job.
+    ``cases`` picks a subset of CASES; ``progress`` is called once per (case, controller).
     """
     cases = list(cases)
     unknown = set(cases) - set(CASES)
     if unknown:
         raise ValueError(f"unknown benchmark case(s) {sorted(unknown)}; known: {list(CASES)}")
     bench = load_bench(config_path)
-    jobs = [(case, controller) for case in cases for controller in CONTROLLERS]
-    found: dict[tuple[str, str], dict[str, float]] = {}
-    for job, limits in _outcomes(str(config_path), bench, jobs, workers):
-        found[job] = limits
-        progress()
-    result: dict[str, Any] = {case: {c: found[(case, c)] for c in CONTROLLERS} for case in cases}
+    result: dict[str, Any] = {}
+    for case in cases:
+        result[case] = {}
+        for controller in CONTROLLERS:
+            result[case][controller] = case_limits(bench, case, controller)
+            progress()
     result["table_build_seconds"] = table_build_seconds(bench.tables.values())
     return result

@@ -1,0 +1,202 @@
+"""balance-report: the paper's sagittal figures from the shipped gain tables.
+
+Writes, as PNG: the constant-push gains against signed push size (paper Fig. 2), the
+scheduled controller's responses to impulses and to constant pushes at the head (Figs. 3
+and 4), and the fall boundary for constant head pushes forward and backward (the sagittal
+counterpart of Fig. 10), by the scheduled controller and the upright LQR.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.ticker import FuncFormatter
+
+from balance_ros.core.benchmark import CRITERIA, Bench, case_limits, load_bench, run_push
+from balance_ros.core.errors import BalanceError
+from balance_ros.core.evaluation import judge
+from balance_ros.core.gain_table import GainTable
+from balance_ros.core.model import RobotModel
+from balance_ros.core.push import Push, PushKind
+
+IMPULSE_SIZES = (2.5, 5.0, 8.0, 10.0, 11.0)
+"""Impulses (N·s) of paper Fig. 3."""
+CONSTANT_SIZES = (10.0, 20.0, 30.0, 35.0, 40.0)
+"""Constant pushes (N) of paper Fig. 4."""
+UNITS = {PushKind.IMPULSE: "N·s", PushKind.CONSTANT: "N"}
+BOUNDARY_CONTROLLERS = {"scheduled": "scheduled", "lqr_upright": "upright LQR"}
+DPI = 120
+
+
+def _symbol(state: str) -> str:
+    """Mathtext symbol of a state name such as 'ankle.position' or 'hip.velocity'."""
+    joint, quantity = state.rsplit(".", 1)
+    theta = r"\dot{\theta}" if quantity == "velocity" else r"\theta"
+    return rf"${theta}_\mathrm{{{joint}}}$"
+
+
+def _save(figure: Figure, path: Path) -> Path:
+    FigureCanvasAgg(figure)
+    figure.savefig(path, dpi=DPI)
+    return path
+
+
+def _row_index(axis: np.ndarray, value: float, periodic: bool = False) -> int:
+    distance = [abs(math.remainder(a - value, 2 * math.pi)) if periodic else abs(a - value) for a in axis]
+    return int(np.argmin(distance))
+
+
+def gains_figure(table: GainTable, height: float) -> Figure:
+    """Each gain against signed push size at ``height`` (backward negative); hollow: no recovery."""
+    height_index = _row_index(table.heights, height)
+    points = []
+    for direction, sign in ((0.0, 1.0), (math.pi, -1.0)):
+        direction_index = _row_index(table.directions, direction, periodic=True)
+        for size_index, size in enumerate(table.sizes):
+            if sign < 0 and size == 0:
+                continue  # the no-push point is shown once, from the forward row
+            entry = table.entry(size_index, height_index, direction_index)
+            points.append((sign * size, entry.gains, entry.recovered_paper))
+    points.sort(key=lambda p: p[0])
+    signed = np.array([p[0] for p in points])
+    gains = np.array([p[1] for p in points])
+    recovered = np.array([p[2] for p in points])
+    n_rows, n_cols = gains.shape[1:]
+    figure = Figure(figsize=(4.0 * n_cols, 3.4 * n_rows), layout="constrained")
+    axes = figure.subplots(n_rows, n_cols, sharex=True, squeeze=False)
+    for row in range(n_rows):
+        for col in range(n_cols):
+            ax = axes[row, col]
+            values = gains[:, row, col]
+            ax.plot(signed[recovered], values[recovered], color="tab:blue", lw=1.0, alpha=0.6)
+            ax.plot(signed[recovered], values[recovered], "o", color="tab:blue", ms=5, label="recovers")
+            ax.plot(signed[~recovered], values[~recovered], "o", mfc="none", color="tab:red", ms=5,
+                    label="does not recover")
+            ax.axhline(0.0, color="0.7", lw=0.6)
+            ax.set_title(f"K{row * n_cols + col + 1}: {_symbol(table.states[col])} → "
+                         rf"$\tau_\mathrm{{{table.joints[row]}}}$")
+            per_second = "·s" if table.states[col].endswith("velocity") else ""
+            ax.set_ylabel(f"gain (N·m{per_second}/rad)")
+            if row == n_rows - 1:
+                ax.set_xlabel(f"push at the head ({UNITS[table.kind]}), backward < 0 < forward")
+            ax.grid(alpha=0.3)
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    figure.legend(handles, [f"{label} (paper criterion)" for label in labels], loc="outside lower center", ncols=2)
+    figure.suptitle(f"Optimised gains for constant pushes at the head ({table.heights[height_index]:.2f} m)")
+    return figure
+
+
+def _inside_limits(model: RobotModel, positions: np.ndarray) -> int:
+    """Number of leading samples with every joint inside its limits."""
+    outside = np.any((positions <= model.position_lower[:, None]) | (positions >= model.position_upper[:, None]), axis=0)
+    return int(np.argmax(outside)) if np.any(outside) else outside.size
+
+
+def trajectories_figure(bench: Bench, kind: PushKind, sizes: tuple[float, ...]) -> Figure:
+    """Joint angles and torques of the scheduled controller for forward head pushes of ``sizes``.
+
+    A push the robot does not recover from (paper criterion) is drawn until a joint leaves
+    its limits (×).
+    """
+    model, factory = bench.factory.model, bench.factory
+    n = model.nq
+    figure = Figure(figsize=(5.0 * n, 7.0), layout="constrained")
+    axes = figure.subplots(2, n, sharex=True, squeeze=False)
+    for index, size in enumerate(sizes):
+        colour = f"C{index}"
+        push = Push(kind, size, bench.head, 0.0)
+        trajectory = run_push(factory, bench.controllers["scheduled"], push)
+        verdict = judge(model, trajectory)
+        end = _inside_limits(model, trajectory.states[:n])
+        held = min(end, trajectory.torques.shape[1])
+        time = trajectory.time
+        label = f"{size:g} {UNITS[kind]}"
+        if not verdict.paper:
+            label += f" (leaves the joint limits at {time[end]:.2f} s)" if end < time.size else " (not at rest)"
+        for joint in range(n):
+            angle = axes[0, joint]
+            angle.plot(time[:end + 1], trajectory.states[joint, :end + 1], color=colour, label=label)
+            torque = axes[1, joint]
+            torque.step(time[:held], trajectory.torques[joint, :held], where="post", color=colour)
+            if end < time.size:
+                angle.plot(time[end], trajectory.states[joint, end], "x", color=colour, ms=9, mew=2)
+    for joint, name in enumerate(model.joint_names):
+        axes[0, joint].set_title(f"{name} angle")
+        axes[0, joint].set_ylabel(rf"$\theta_\mathrm{{{name}}}$ (rad)")
+        axes[1, joint].set_title(f"{name} torque")
+        axes[1, joint].set_ylabel(rf"$\tau_\mathrm{{{name}}}$ (N·m)")
+        axes[1, joint].set_xlabel("time since the push began (s)")
+        for ax in axes[:, joint]:
+            ax.axhline(0.0, color="0.7", lw=0.6)
+            ax.grid(alpha=0.3)
+    what = "impulses" if kind is PushKind.IMPULSE else "constant pushes"
+    figure.legend(*axes[0, 0].get_legend_handles_labels(), title="push size", loc="outside lower center",
+                  ncols=len(sizes))
+    figure.suptitle(f"Scheduled controller: forward {what} at the head, from upright rest")
+    return figure
+
+
+def fall_boundary_figure(bench: Bench) -> Figure:
+    """Largest recovered constant head push forward (right) and backward (left), as bars."""
+    rows = [(c, k) for c in BOUNDARY_CONTROLLERS for k in CRITERIA]
+    forward = {c: case_limits(bench, "constant_forward", c) for c in BOUNDARY_CONTROLLERS}
+    backward = {c: case_limits(bench, "constant_backward", c) for c in BOUNDARY_CONTROLLERS}
+    figure = Figure(figsize=(8.5, 4.2), layout="constrained")
+    ax = figure.subplots()
+    positions = np.arange(len(rows))[::-1]
+    colours = {c: f"C{i}" for i, c in enumerate(BOUNDARY_CONTROLLERS)}
+    for y, (controller, criterion) in zip(positions, rows):
+        hatch = "//" if criterion == "physical" else None
+        for value in (forward[controller][criterion], -backward[controller][criterion]):
+            ax.barh(y, value, color=colours[controller], hatch=hatch, edgecolor="white", height=0.7)
+            ax.text(value, y, f" {abs(value):.1f} N ", va="center", ha="left" if value >= 0 else "right")
+    ax.set_yticks(positions, [f"{BOUNDARY_CONTROLLERS[c]}\n{k} criterion" for c, k in rows])
+    ax.axvline(0.0, color="k", lw=0.8)
+    limit = 1.3 * max(max(v.values()) for v in (*forward.values(), *backward.values()))
+    ax.set_xlim(-limit, limit)
+    ax.xaxis.set_major_formatter(FuncFormatter(lambda value, _: f"{abs(value):g}"))
+    ax.set_xlabel("largest recovered constant push at the head (N): ← backward | forward →")
+    ax.grid(axis="x", alpha=0.3)
+    ax.set_title("Sagittal fall boundary for constant pushes at the head")
+    return figure
+
+
+def write_figures(bench: Bench, output_dir: Path) -> list[Path]:
+    """Write every figure into ``output_dir``; returns the paths written."""
+    output_dir.mkdir(parents=True, exist_ok=True)
+    head = bench.head
+    figures = {
+        "fig2_constant_gains.png": gains_figure(bench.tables[PushKind.CONSTANT], head),
+        "fig3_impulse_trajectories.png": trajectories_figure(bench, PushKind.IMPULSE, IMPULSE_SIZES),
+        "fig4_constant_trajectories.png": trajectories_figure(bench, PushKind.CONSTANT, CONSTANT_SIZES),
+        "fall_boundary.png": fall_boundary_figure(bench),
+    }
+    return [_save(figure, output_dir / name) for name, figure in figures.items()]
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command-line entry point."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--config", type=Path, default=Path("config/optimize_sagittal.yaml"),
+                        help="optimisation config naming the model and the tables (default: %(default)s)")
+    parser.add_argument("--output-dir", type=Path, default=Path("out/figures"),
+                        help="directory for the PNG files (default: %(default)s)")
+    args = parser.parse_args(argv)
+    try:
+        paths = write_figures(load_bench(args.config), args.output_dir)
+    except BalanceError as exc:
+        print(f"balance-report: {exc}", file=sys.stderr)
+        return 2
+    for path in paths:
+        print(path)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
