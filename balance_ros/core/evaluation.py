@@ -46,8 +46,8 @@ def judge(model: RobotModel, trajectory: Trajectory) -> Verdict:
     low = q <= model.position_lower[:, None]
     high = q >= model.position_upper[:, None]
     if np.any(low | high):
-        joint = model.joint_names[int(np.argmax(np.any(low | high, axis=1)))]
         period = int(np.argmax(np.any(low | high, axis=0)))
+        joint = model.joint_names[int(np.argmax((low | high)[:, period]))]
         return Verdict(False, False, f"joint {joint} left its limits at t={trajectory.time[period]:.2f} s")
     window = trajectory.time >= trajectory.time[-1] - SETTLE_WINDOW
     speed = float(np.max(np.abs(states[n:, -1])))
