@@ -24,3 +24,30 @@ def pytest_configure(config: pytest.Config) -> None:
 def repo_root() -> Path:
     """Root directory of the balance_ros repository."""
     return Path(__file__).resolve().parent.parent
+
+
+# Shared fixtures of the ROS-free core tests (test_core_*.py). balance_ros is imported lazily so
+# that test modules which never use these fixtures do not import it.
+from typing import TYPE_CHECKING  # noqa: E402
+
+if TYPE_CHECKING:
+    from balance_ros.core.model import RobotModel
+
+
+@pytest.fixture(scope='session')
+def sagittal_urdf(repo_root: Path) -> Path:
+    """The shipped sagittal URDF."""
+    return repo_root / 'urdf' / 'sagittal.urdf'
+
+
+@pytest.fixture(scope='session')
+def sagittal_model(sagittal_urdf: Path) -> 'RobotModel':
+    """The sagittal two-link model, loaded once per session (compiled-function caches key on it)."""
+    from balance_ros.core.model import load_model
+    return load_model(sagittal_urdf)
+
+
+@pytest.fixture(scope='session')
+def optimize_config_path(repo_root: Path) -> Path:
+    """The shipped optimisation config of the sagittal tables."""
+    return repo_root / 'config' / 'optimize_sagittal.yaml'

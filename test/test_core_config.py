@@ -1,0 +1,133 @@
+"""The optimisation config loader: the shipped file, and every kind of defect naming the file."""
+import math
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import pytest
+import yaml
+
+from balance_ros.core.config import load_optimize_config
+from balance_ros.core.errors import ConfigError
+from balance_ros.core.push import PushKind
+
+
+def test_shipped_config_loads(optimize_config_path: Path, repo_root: Path, sagittal_urdf: Path) -> None:
+    """config/optimize_sagittal.yaml loads with the values written in it."""
+    config = load_optimize_config(optimize_config_path)
+    assert config.path == optimize_config_path
+    assert config.urdf == sagittal_urdf.resolve()
+    assert config.push_frame == 'head'
+    assert config.workers == 2
+    rollout = config.rollout
+    assert (rollout.control_period, rollout.physics_dt, rollout.horizon) == (0.01, 0.001, 4.0)
+    assert rollout.substeps == 10 and rollout.periods == 400
+    assert rollout.state_weight == (1.0, 1.0, 1.0, 1.0)
+    assert rollout.torque_weight == (0.02, 0.02)
+    assert (rollout.limit_penalty, rollout.foot_penalty, rollout.cop_margin) == (1.0e4, 1.0e2, 0.95)
+    optimizer = config.optimizer
+    assert optimizer.gain_bound_factor == 10.0 and optimizer.max_iterations == 120
+    assert isinstance(optimizer.max_iterations, int)
+    assert optimizer.seed_torque_scales == ((1.0, 0.1),)
+    impulse, constant = config.table(PushKind.IMPULSE), config.table(PushKind.CONSTANT)
+    assert impulse.output == (repo_root / 'gain_tables' / 'sagittal_impulse.json').resolve()
+    assert constant.output == (repo_root / 'gain_tables' / 'sagittal_constant.json').resolve()
+    assert impulse.sizes[:4] == (0.0, 0.5, 1.0, 2.0) and impulse.sizes[-1] == 16.0 and len(impulse.sizes) == 18
+    assert constant.sizes[-1] == 70.0 and len(constant.sizes) == 16
+    for spec in (impulse, constant):
+        assert spec.heights == pytest.approx((0.5, 1.1, 1.4918))   # 'head' is the head height
+        assert spec.directions == pytest.approx((0.0, math.pi))
+    assert config.load_model().joint_names == ('ankle', 'hip')
+
+
+@pytest.fixture()
+def base_doc(optimize_config_path: Path, sagittal_urdf: Path) -> dict[str, Any]:
+    """The shipped config as a dict, with the URDF made absolute so copies can live anywhere."""
+    doc = yaml.safe_load(optimize_config_path.read_text())
+    doc['model']['urdf'] = str(sagittal_urdf.resolve())
+    return doc
+
+
+def _edit(path: tuple[Any, ...], value: Any = None, delete: bool = False) -> Callable[[dict], None]:
+    """An edit that sets (or deletes) the value at a key path of the config document."""
+    def apply(doc: dict) -> None:
+        target = doc
+        for key in path[:-1]:
+            target = target[key]
+        if delete:
+            del target[path[-1]]
+        else:
+            target[path[-1]] = value
+    return apply
+
+
+EDITS: dict[str, tuple[Callable[[dict], None], str]] = {
+    'unknown-rollout-field': (_edit(('rollout', 'horizn'), 4.0), 'unknown field'),
+    'unknown-optimizer-field': (_edit(('optimizer', 'learning_rate'), 0.1), 'unknown field'),
+    'horizon-not-a-number': (_edit(('rollout', 'horizon'), 'abc'), 'horizon'),
+    'horizon-bool': (_edit(('rollout', 'horizon'), True), 'horizon'),
+    'iterations-fractional': (_edit(('optimizer', 'max_iterations'), 12.5), 'max_iterations'),
+    'weights-not-a-list': (_edit(('rollout', 'state_weight'), 1.0), 'state_weight'),
+    'missing-rollout': (_edit(('rollout',), delete=True), "missing section 'rollout'"),
+    'missing-optimizer': (_edit(('optimizer',), delete=True), "missing section 'optimizer'"),
+    'missing-tables': (_edit(('tables',), delete=True), "missing section 'tables'"),
+    'missing-model': (_edit(('model',), delete=True), "missing section 'model'"),
+    'model-without-urdf': (_edit(('model', 'urdf'), delete=True), 'urdf'),
+    'non-increasing-sizes': (_edit(('tables', 0, 'sizes'), [0, 2, 1, 3]), 'increasing'),
+    'repeated-sizes': (_edit(('tables', 1, 'sizes'), [0, 5, 5]), 'increasing'),
+    'non-increasing-heights': (_edit(('tables', 0, 'heights'), ['head', 0.5]), 'increasing'),
+    'negative-sizes': (_edit(('tables', 0, 'sizes'), [-1, 0, 1]), 'sizes'),
+    'sizes-not-numbers': (_edit(('tables', 0, 'sizes'), [0, 'big']), 'sizes'),
+    'empty-sizes': (_edit(('tables', 0, 'sizes'), []), 'sizes'),
+    'bad-range': (_edit(('tables', 0, 'sizes'), {'start': 0, 'stop': 5, 'step': 0}), 'sizes'),
+    'unknown-kind': (_edit(('tables', 0, 'kind'), 'gentle'), 'kind'),
+    'missing-output': (_edit(('tables', 0, 'output'), delete=True), 'output'),
+    'short-state-weight': (_edit(('rollout', 'state_weight'), [1.0, 1.0, 1.0]), 'weights'),
+    'long-torque-weight': (_edit(('rollout', 'torque_weight'), [0.02, 0.02, 0.02]), 'weights'),
+    'no-tables': (_edit(('tables',), []), 'tables'),
+    'zero-workers': (_edit(('workers',), 0), 'workers'),
+}
+
+
+@pytest.mark.parametrize('edit', sorted(EDITS))
+def test_invalid_config(tmp_path: Path, base_doc: dict[str, Any], edit: str) -> None:
+    """Each defect is a ConfigError that names the file (and what is wrong)."""
+    change, expected = EDITS[edit]
+    change(base_doc)
+    path = tmp_path / f'{edit}.yaml'
+    path.write_text(yaml.safe_dump(base_doc))
+    with pytest.raises(ConfigError) as info:
+        load_optimize_config(path)
+    message = str(info.value)
+    assert str(path) in message
+    assert expected in message
+
+
+def test_unedited_copy_loads(tmp_path: Path, base_doc: dict[str, Any]) -> None:
+    """The control case: the same copy without an edit loads, so the errors above are the edits'."""
+    path = tmp_path / 'copy.yaml'
+    path.write_text(yaml.safe_dump(base_doc))
+    config = load_optimize_config(path)
+    assert config.table(PushKind.IMPULSE).output == (tmp_path / '../gain_tables/sagittal_impulse.json').resolve()
+
+
+def test_range_axis(tmp_path: Path, base_doc: dict[str, Any]) -> None:
+    """A {start, stop, step} axis expands inclusively."""
+    base_doc['tables'][1]['sizes'] = {'start': 0, 'stop': 20, 'step': 5}
+    path = tmp_path / 'range.yaml'
+    path.write_text(yaml.safe_dump(base_doc))
+    assert load_optimize_config(path).table(PushKind.CONSTANT).sizes == (0.0, 5.0, 10.0, 15.0, 20.0)
+
+
+def test_missing_and_malformed_files(tmp_path: Path) -> None:
+    """Missing file, invalid YAML and a non-mapping document."""
+    missing = tmp_path / 'absent.yaml'
+    with pytest.raises(ConfigError, match='not found') as info:
+        load_optimize_config(missing)
+    assert str(missing) in str(info.value)
+    for name, text in (('bad.yaml', 'rollout: [1, 2\n  horizon: :'), ('list.yaml', '- 1\n- 2\n')):
+        path = tmp_path / name
+        path.write_text(text)
+        with pytest.raises(ConfigError) as info:
+            load_optimize_config(path)
+        assert str(path) in str(info.value)
