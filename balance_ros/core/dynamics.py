@@ -86,6 +86,7 @@ class Dynamics:
         """The ground's wrench on the robot for a given motion (inverse dynamics)."""
         fext = self._external_forces(q, force_world, point)
         pin.rnea(self.model.pin_model, self._data, q, v, a, fext)
+        pin.forwardKinematics(self.model.pin_model, self._data, q)  # rnea leaves oMi stale
         force = np.zeros(3)
         moment = np.zeros(3)
         for j in self._roots:
