@@ -1,0 +1,93 @@
+"""torque_controller node: τ = clip(−K(x − x_d)) on every valid joint state, safety first.
+
+Subscribes /joint_states, /foot/wrench (reliable), /gain_scheduler/gains and
+/gain_scheduler/desired_state (latched); publishes /effort_controller/commands in the order
+of the ``joints`` parameter.  Validation, lockstep pairing, fallback and the torque guard
+live in :mod:`balance_ros.core.safety` (its docstring lists the documented behaviours); this
+node converts messages, feeds the core, publishes its commands and reports its problems on
+/diagnostics once per episode.  A steady-clock timer at the control period drives the
+schedule timeout and stale detection, so both work whatever /clock does.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import WrenchStamped
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from balance_ros.core.gain_table import load_table
+from balance_ros.core.interfaces import DESIRED_STATE, EFFORT_COMMANDS, FOOT_WRENCH, GAINS, JOINT_STATES
+from balance_ros.core.model import load_model
+from balance_ros.core.safety import ControllerSettings, Output, Problem, SafeController, startup_schedule
+from balance_ros.nodes.common import ERROR, LATCHED, RELIABLE, WARN, Diagnostics, read_settings, resolve_path, run
+
+
+def _seconds(stamp: Time) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+class TorqueController(Node):
+    """The controller node: messages in, core.safety decisions out."""
+
+    def __init__(self) -> None:
+        super().__init__("torque_controller")
+        settings = read_settings(self, ControllerSettings)
+        model = load_model(resolve_path(settings.urdf), settings.push_frame)
+        table = load_table(resolve_path(settings.startup_table), model)
+        self._core = SafeController(settings, model, startup_schedule(table, model))
+        self._diagnostics = Diagnostics(self)
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._commands = self.create_publisher(Float64MultiArray, EFFORT_COMMANDS, RELIABLE)
+        # Messages ready together are taken in subscription creation order: a period's foot
+        # wrench, gains and desired state before its joint state.
+        self.create_subscription(WrenchStamped, FOOT_WRENCH, self._on_wrench, RELIABLE)
+        self.create_subscription(Float64MultiArray, GAINS, self._on_gains, LATCHED)
+        self.create_subscription(JointState, DESIRED_STATE, self._on_desired, LATCHED)
+        self.create_subscription(JointState, JOINT_STATES, self._on_joint_state, RELIABLE)
+        self.create_timer(settings.control_period, self._on_tick, clock=self._steady)
+
+    def _now(self) -> float:
+        return self._steady.now().nanoseconds * 1e-9
+
+    def _on_wrench(self, msg: WrenchStamped) -> None:
+        force, torque = msg.wrench.force, msg.wrench.torque
+        self._apply(self._core.on_foot_wrench(
+            _seconds(msg.header.stamp), (force.x, force.y, force.z, torque.x, torque.y, torque.z)))
+
+    def _on_gains(self, msg: Float64MultiArray) -> None:
+        dims = msg.layout.dim
+        self._apply(self._core.on_gains([d.label for d in dims], [d.size for d in dims], msg.data,
+                                        msg.layout.data_offset))
+
+    def _on_desired(self, msg: JointState) -> None:
+        self._apply(self._core.on_desired(_seconds(msg.header.stamp), msg.name, msg.position, msg.velocity))
+
+    def _on_joint_state(self, msg: JointState) -> None:
+        self._apply(self._core.on_joint_state(_seconds(msg.header.stamp), msg.name, msg.position, msg.velocity,
+                                              self._now()))
+
+    def _on_tick(self) -> None:
+        self._apply(self._core.tick(self._now()))
+
+    def _apply(self, output: Output) -> None:
+        if output.command is not None:
+            self._commands.publish(Float64MultiArray(data=output.command.tolist()))
+        for event in output.events:
+            if isinstance(event, Problem):
+                self._diagnostics.problem(event.key, ERROR if event.error else WARN, event.message, **event.values)
+            else:
+                self._diagnostics.clear(event.key)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the torque controller until shutdown."""
+    return run(TorqueController, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,404 @@
+"""core.safety: settings and input validation, name mapping, lockstep pairing, stale fallback, torque guard."""
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings as hsettings, strategies as st
+
+from balance_ros.core.control import control_torque, effort_bounds
+from balance_ros.core.errors import ConfigError, TableError
+from balance_ros.core.gain_table import GainTable, load_table
+from balance_ros.core.interfaces import gain_labels
+from balance_ros.core.model import RobotModel
+from balance_ros.core.safety import (
+    DESIRED_REJECTED, FOOT_STALE, GAINS_REJECTED, JOINT_REJECTED, OUT_OF_ORDER, SCHEDULE_LATE, STALE,
+    TORQUE_NOT_FINITE, WRENCH_REJECTED, Cleared, ControllerSettings, Output, Problem, SafeController,
+    guard_torque, match_gains, match_joint_state, startup_schedule,
+)
+
+JOINTS = ('ankle', 'hip')
+STATES = ('ankle.position', 'hip.position', 'ankle.velocity', 'hip.velocity')
+K = np.array([[300.0, -50.0, 40.0, 5.0], [20.0, 150.0, 10.0, 30.0]])
+PERIOD = 0.01
+
+
+@pytest.fixture(scope='module')
+def table(repo_root: Path, sagittal_model: RobotModel) -> GainTable:
+    """The shipped impulse table (the controller's default startup table)."""
+    return load_table(repo_root / 'gain_tables' / 'sagittal_impulse.json', sagittal_model)
+
+
+def make(model: RobotModel, table: GainTable, **overrides: object) -> SafeController:
+    """A controller with default settings except ``overrides``."""
+    return SafeController(ControllerSettings(**overrides), model, startup_schedule(table, model))
+
+
+def bounds(model: RobotModel, load: float) -> np.ndarray:
+    """The expected clip at a foot load with the default margin."""
+    return effort_bounds(model.effort_limit, model.foot_joint_mask, load, 0.95)
+
+
+def keys(output: Output, kind: type) -> set[str]:
+    """Keys of the output's events of one kind (Problem or Cleared)."""
+    return {e.key for e in output.events if isinstance(e, kind)}
+
+
+def publish_gains(controller: SafeController, gains: np.ndarray, efforts: tuple[str, ...] = JOINTS,
+                  states: tuple[str, ...] = STATES) -> Output:
+    """Feed a gains message whose rows and columns are named ``efforts`` and ``states``."""
+    return controller.on_gains(list(gain_labels(efforts, states)), [len(efforts), len(states)],
+                               list(np.ravel(gains)), 0)
+
+
+def feed(controller: SafeController, stamp: float, q: tuple[float, float], v: tuple[float, float] = (0.0, 0.0),
+         now: float = 0.0, wrench_z: float | None = None, model: RobotModel | None = None) -> Output:
+    """A joint state in model order (after a foot wrench of the same stamp when ``wrench_z`` is given)."""
+    if wrench_z is not None:
+        controller.on_foot_wrench(stamp, (0.0, 0.0, wrench_z, 0.0, 0.0, 0.0))
+    return controller.on_joint_state(stamp, list(JOINTS), list(q), list(v), now)
+
+
+# --- settings -------------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize('name, value', [
+    ('stale_periods', 0), ('stale_periods', 2.5), ('stale_periods', True), ('schedule_timeout', 0.0),
+    ('schedule_timeout', math.inf), ('cop_margin', 0.0), ('cop_margin', 1.5), ('foot_load_timeout', -1),
+    ('stale_foot_load', -0.1), ('stale_foot_load', math.nan), ('fallback', 'hold'), ('damping', -1.0),
+    ('damping', math.nan), ('damping_periods', 4), ('startup_table', ''), ('joints', ('ankle', 'ankle')),
+    ('control_period', 0.0),
+])
+def test_settings_reject_bad_values_by_name(name: str, value: object) -> None:
+    """Each bad parameter value raises ConfigError naming that parameter."""
+    with pytest.raises(ConfigError, match=f"'{name}'"):
+        ControllerSettings(**{name: value})
+
+
+def test_settings_defaults_are_documented() -> None:
+    """Every field has a doc string (the parameter description) and the defaults validate."""
+    ControllerSettings()
+    assert all(f.metadata.get('doc') for f in dataclasses.fields(ControllerSettings))
+
+
+def test_joints_parameter_must_name_the_model_joints(sagittal_model: RobotModel, table: GainTable) -> None:
+    """A joints parameter that is not a permutation of the model's joints stops the controller."""
+    with pytest.raises(ConfigError, match="parameter 'joints'.*unknown.*knee"):
+        make(sagittal_model, table, joints=('ankle', 'knee'))
+    with pytest.raises(ConfigError, match="parameter 'joints'.*missing.*hip"):
+        make(sagittal_model, table, joints=('ankle',))
+
+
+# --- name matching --------------------------------------------------------------------------------------------
+
+
+def test_match_joint_state_maps_shuffled_names() -> None:
+    """Names in any order come back in the expected order."""
+    q, v = match_joint_state(['c', 'a', 'b'], [3.0, 1.0, 2.0], [30.0, 10.0, 20.0], ('a', 'b', 'c'))
+    np.testing.assert_array_equal(q, [1.0, 2.0, 3.0])
+    np.testing.assert_array_equal(v, [10.0, 20.0, 30.0])
+
+
+@pytest.mark.parametrize('names, positions, velocities, reason', [
+    (['ankle', 'knee'], [0.0, 0.0], [0.0, 0.0], 'unknown names'),
+    (['ankle'], [0.0], [0.0], 'missing names'),
+    (['ankle', 'hip', 'hip'], [0.0] * 3, [0.0] * 3, 'duplicate names'),
+    (['ankle', 'hip'], [0.0], [0.0, 0.0], '2 names but 1 positions'),
+    (['ankle', 'hip'], [0.0, 0.0], [], '2 names but 0 velocities'),
+    (['ankle', 'hip'], [math.nan, 0.0], [0.0, 0.0], 'non-finite'),
+    (['ankle', 'hip'], [0.0, 0.0], [0.0, -math.inf], 'non-finite'),
+])
+def test_match_joint_state_errors(names: list[str], positions: list[float], velocities: list[float],
+                                  reason: str) -> None:
+    """Each malformed joint state raises ConfigError with its reason."""
+    with pytest.raises(ConfigError, match=reason):
+        match_joint_state(names, positions, velocities, JOINTS)
+
+
+def test_match_gains_maps_rows_and_columns_by_name() -> None:
+    """Shuffled effort and state labels give K in model order."""
+    efforts = ('hip', 'ankle')
+    states = ('hip.velocity', 'ankle.position', 'ankle.velocity', 'hip.position')
+    shuffled = K[np.ix_([1, 0], [3, 0, 2, 1])]
+    got = match_gains(list(gain_labels(efforts, states)), [2, 4], list(shuffled.ravel()), 0, JOINTS, STATES)
+    np.testing.assert_array_equal(got, K)
+
+
+def test_match_gains_honours_the_data_offset() -> None:
+    """Values before data_offset are padding."""
+    got = match_gains(list(gain_labels(JOINTS, STATES)), [2, 4], [99.0, 98.0, *K.ravel()], 2, JOINTS, STATES)
+    np.testing.assert_array_equal(got, K)
+
+
+@pytest.mark.parametrize('labels, sizes, data, reason', [
+    (['efforts=ankle,hip'], [2], list(K.ravel()), '1 layout dimensions'),
+    (['rows=ankle,hip', gain_labels(JOINTS, STATES)[1]], [2, 4], list(K.ravel()), "does not start with 'efforts='"),
+    (list(gain_labels(JOINTS, STATES)), [2, 3], list(K.ravel()), 'dimension sizes'),
+    (list(gain_labels(JOINTS, STATES)), [2, 4], list(K.ravel())[:7], '7 values'),
+    (list(gain_labels(('ankle', 'knee'), STATES)), [2, 4], list(K.ravel()), 'unknown names'),
+    (list(gain_labels(JOINTS, STATES[:3] + ('hip.effort',))), [2, 4], list(K.ravel()), 'unknown names'),
+    (list(gain_labels(('ankle', 'ankle'), STATES)), [2, 4], list(K.ravel()), 'duplicate names'),
+    (list(gain_labels(('ankle',), STATES)), [1, 4], list(K.ravel())[:4], 'missing names'),
+    (list(gain_labels(JOINTS, STATES)), [2, 4], [math.nan] + list(K.ravel())[1:], 'non-finite'),
+    (list(gain_labels(JOINTS, STATES)), [2, 4], [math.inf] + list(K.ravel())[1:], 'non-finite'),
+])
+def test_match_gains_errors(labels: list[str], sizes: list[int], data: list[float], reason: str) -> None:
+    """Each malformed gains message raises ConfigError with its reason."""
+    with pytest.raises(ConfigError, match=reason):
+        match_gains(labels, sizes, data, 0, JOINTS, STATES)
+
+
+# --- torque guard and startup ---------------------------------------------------------------------------------
+
+
+def test_guard_torque_clips_and_zeroes_non_finite() -> None:
+    """Finite torques are clipped to ±limit; any non-finite entry gives zeros and False."""
+    limit = np.array([50.0, 157.0])
+    tau, ok = guard_torque(np.array([80.0, -200.0]), limit)
+    assert ok and tau.tolist() == [50.0, -157.0]
+    tau, ok = guard_torque(np.array([1.0, math.nan]), limit)
+    assert not ok and tau.tolist() == [0.0, 0.0]
+
+
+def test_startup_schedule_is_the_no_push_entry(sagittal_model: RobotModel, table: GainTable) -> None:
+    """Startup gains and desired state are the table's size-0 lookup at the head."""
+    expected = table.lookup(0.0, sagittal_model.head_height(), 0.0)
+    schedule = startup_schedule(table, sagittal_model)
+    np.testing.assert_array_equal(schedule.gains, expected.gains)
+    np.testing.assert_array_equal(schedule.desired, expected.desired)
+
+
+def test_startup_schedule_rejects_another_state_order(sagittal_model: RobotModel, table: GainTable) -> None:
+    """A table whose state order differs from the model's is refused."""
+    swapped = dataclasses.replace(table, states=('hip.position', 'ankle.position', 'ankle.velocity', 'hip.velocity'))
+    with pytest.raises(TableError, match='state order'):
+        startup_schedule(swapped, sagittal_model)
+
+
+# --- the controller -------------------------------------------------------------------------------------------
+
+
+def test_first_command_uses_the_startup_schedule_and_stale_foot_load(sagittal_model: RobotModel,
+                                                                     table: GainTable) -> None:
+    """Without scheduler or foot wrench the startup schedule is used with the foot clip at load 0.5."""
+    controller = make(sagittal_model, table)
+    x = np.array([0.05, -0.02, 0.1, 0.0])
+    out = feed(controller, 1.0, (0.05, -0.02), (0.1, 0.0))
+    start = startup_schedule(table, sagittal_model)
+    np.testing.assert_allclose(out.command, control_torque(start.gains, x, start.desired, bounds(sagittal_model, 0.5)))
+    assert abs(out.command[0]) == pytest.approx(50 * 0.5 * 0.95)  # saturated at the reduced ankle clip
+    assert FOOT_STALE in keys(out, Problem)
+
+
+def test_command_order_follows_the_joints_parameter(sagittal_model: RobotModel, table: GainTable) -> None:
+    """Commands list the torques in the joints parameter's order."""
+    x = (0.01, -0.02)
+    normal = feed(make(sagittal_model, table), 1.0, x).command
+    reversed_ = feed(make(sagittal_model, table, joints=('hip', 'ankle')), 1.0, x).command
+    np.testing.assert_array_equal(reversed_, normal[::-1])
+
+
+def test_gains_desired_and_load_are_used(sagittal_model: RobotModel, table: GainTable) -> None:
+    """A known K, x_d and foot load give control_torque's value; the joint state may list names in any order."""
+    controller = make(sagittal_model, table)
+    assert keys(publish_gains(controller, K[np.ix_([1, 0], [1, 0, 3, 2])], ('hip', 'ankle'),
+                              ('hip.position', 'ankle.position', 'hip.velocity', 'ankle.velocity')),
+                Cleared) == {GAINS_REJECTED}
+    controller.on_desired(5.0, ['hip', 'ankle'], [-0.01, 0.02], [0.0, 0.1])
+    load = 0.8
+    controller.on_foot_wrench(1.0, (3.0, 1.0, load * sagittal_model.weight, 0.5, 0.1, 0.0))
+    out = controller.on_joint_state(1.0, ['hip', 'ankle'], [0.03, 0.05], [0.2, -0.1], 0.0)
+    x, x_d = np.array([0.05, 0.03, -0.1, 0.2]), np.array([0.02, -0.01, 0.1, 0.0])
+    np.testing.assert_allclose(out.command, control_torque(K, x, x_d, bounds(sagittal_model, load)))
+    assert FOOT_STALE in keys(out, Cleared) and not keys(out, Problem)
+
+
+def test_rejected_gains_and_desired_keep_the_last_valid(sagittal_model: RobotModel, table: GainTable) -> None:
+    """NaN gains, unknown labels and a NaN desired state are reported and change nothing."""
+    controller = make(sagittal_model, table)
+    publish_gains(controller, K)
+    controller.on_desired(5.0, list(JOINTS), [0.01, 0.0], [0.0, 0.0])
+    before = controller.schedule
+    bad_gains = [publish_gains(controller, np.full((2, 4), math.nan)),
+                 publish_gains(controller, K, ('ankle', 'knee'))]
+    assert all(keys(o, Problem) == {GAINS_REJECTED} for o in bad_gains)
+    bad_desired = controller.on_desired(6.0, list(JOINTS), [math.nan, 0.0], [0.0, 0.0])
+    assert keys(bad_desired, Problem) == {DESIRED_REJECTED}
+    np.testing.assert_array_equal(controller.schedule.gains, before.gains)
+    np.testing.assert_array_equal(controller.schedule.desired, before.desired)
+
+
+def test_rejected_joint_state_gets_no_command(sagittal_model: RobotModel, table: GainTable) -> None:
+    """A NaN, unknown-name or short joint state is reported and not commanded; the next valid one clears it."""
+    controller = make(sagittal_model, table)
+    for names, q in ((['ankle', 'hip'], [math.nan, 0.0]), (['ankle', 'knee'], [0.0, 0.0]), (['ankle'], [0.0])):
+        out = controller.on_joint_state(1.0, names, q, [0.0] * len(q), 0.0)
+        assert out.command is None and keys(out, Problem) == {JOINT_REJECTED}
+    out = feed(controller, 1.0, (0.0, 0.0))
+    assert out.command is not None and JOINT_REJECTED in keys(out, Cleared)
+
+
+def test_out_of_order_and_duplicate_stamps_are_dropped(sagittal_model: RobotModel, table: GainTable) -> None:
+    """Stamps at or before the last used are dropped and reported; a newer one clears the episode."""
+    controller = make(sagittal_model, table)
+    assert feed(controller, 2.0, (0.0, 0.0)).command is not None
+    for stamp in (1.0, 2.0):
+        out = feed(controller, stamp, (0.0, 0.0))
+        assert out.command is None and keys(out, Problem) == {OUT_OF_ORDER}
+    out = feed(controller, 2.01, (0.0, 0.0))
+    assert out.command is not None and OUT_OF_ORDER in keys(out, Cleared)
+
+
+def test_foot_load_staleness_and_rejection(sagittal_model: RobotModel, table: GainTable) -> None:
+    """An old foot wrench clips at min(0.5, last load); a non-finite one is ignored and reported."""
+    controller = make(sagittal_model, table)
+    publish_gains(controller, np.array([[1000.0, 0, 0, 0], [0, 0, 0, 0]]))  # ankle saturates at any clip
+    weight = sagittal_model.weight
+    assert feed(controller, 1.0, (0.5, 0.0), wrench_z=weight).command[0] == pytest.approx(-47.5)
+    out = feed(controller, 1.0 + 6 * PERIOD, (0.5, 0.0))  # 6 periods after the wrench: stale
+    assert out.command[0] == pytest.approx(-50 * 0.5 * 0.95) and FOOT_STALE in keys(out, Problem)
+    assert feed(controller, 1.1, (0.5, 0.0), wrench_z=0.2 * weight).command[0] == pytest.approx(-50 * 0.2 * 0.95)
+    rejected = controller.on_foot_wrench(1.2, (0.0, 0.0, math.nan, 0.0, 0.0, 0.0))
+    assert keys(rejected, Problem) == {WRENCH_REJECTED}
+    out = feed(controller, 1.2, (0.5, 0.0))  # the 0.2 load of 1.1 is 10 periods old: stale, min(0.5, 0.2)
+    assert out.command[0] == pytest.approx(-50 * 0.2 * 0.95) and FOOT_STALE in keys(out, Problem)
+    assert WRENCH_REJECTED in keys(controller.on_foot_wrench(1.3, (0.0, 0.0, weight, 0, 0, 0)), Cleared)
+
+
+def test_lockstep_waits_for_the_desired_state_of_its_stamp(sagittal_model: RobotModel, table: GainTable) -> None:
+    """Once a scheduler is heard, a joint state waits for a desired state stamped >= its own."""
+    controller = make(sagittal_model, table)
+    controller.on_desired(0.99, list(JOINTS), [0.0, 0.0], [0.0, 0.0])
+    assert feed(controller, 1.0, (0.02, 0.0), now=10.0).command is None
+    assert controller.tick(10.04).command is None
+    assert controller.on_desired(0.995, list(JOINTS), [0.0, 0.0], [0.0, 0.0]).command is None
+    out = controller.on_desired(1.0, list(JOINTS), [0.01, 0.0], [0.0, 0.0])
+    start = startup_schedule(table, sagittal_model)
+    expected = control_torque(start.gains, np.array([0.02, 0, 0, 0]), np.array([0.01, 0, 0, 0]),
+                              bounds(sagittal_model, 0.5))
+    np.testing.assert_allclose(out.command, expected)
+    assert SCHEDULE_LATE in keys(out, Cleared)
+    assert controller.tick(10.045).command is None  # answered: nothing left to time out
+
+
+def test_schedule_timeout_commands_with_the_latest(sagittal_model: RobotModel, table: GainTable) -> None:
+    """Without a matching desired state the command goes out after schedule_timeout, reported late."""
+    controller = make(sagittal_model, table, stale_periods=10)
+    controller.on_desired(0.5, list(JOINTS), [0.01, 0.0], [0.0, 0.0])
+    feed(controller, 1.0, (0.02, 0.0), now=10.0)
+    assert controller.tick(10.049).command is None
+    late = controller.tick(10.05)
+    start = startup_schedule(table, sagittal_model)
+    expected = control_torque(start.gains, np.array([0.02, 0, 0, 0]), np.array([0.01, 0, 0, 0]),
+                              bounds(sagittal_model, 0.5))
+    np.testing.assert_allclose(late.command, expected)
+    assert SCHEDULE_LATE in keys(late, Problem)
+    assert controller.tick(10.06).command is None
+
+
+def test_newer_joint_state_replaces_a_waiting_one(sagittal_model: RobotModel, table: GainTable) -> None:
+    """A joint state arriving while one waits is commanded at once (late), the older one is dropped."""
+    controller = make(sagittal_model, table)
+    controller.on_desired(0.5, list(JOINTS), [0.0, 0.0], [0.0, 0.0])
+    assert feed(controller, 1.0, (0.02, 0.0), now=10.0).command is None
+    out = feed(controller, 1.01, (0.03, 0.0), now=10.01)
+    start = startup_schedule(table, sagittal_model)
+    np.testing.assert_allclose(out.command, control_torque(start.gains, np.array([0.03, 0, 0, 0]), start.desired,
+                                                           bounds(sagittal_model, 0.5)))
+    assert SCHEDULE_LATE in keys(out, Problem)
+    assert controller.tick(10.03).command is None  # the replaced state is never commanded
+
+
+def test_nothing_is_published_before_the_first_joint_state(sagittal_model: RobotModel, table: GainTable) -> None:
+    """No joint state yet: the timer publishes nothing and reports nothing."""
+    assert make(sagittal_model, table).tick(100.0) == Output(None)
+
+
+def test_stale_joint_states_damping_then_zero_then_recovery(sagittal_model: RobotModel, table: GainTable) -> None:
+    """Stale → −D v_last clipped with the stale foot load, zero once v_last is too old; a new state recovers."""
+    controller = make(sagittal_model, table, damping=400.0)
+    feed(controller, 1.0, (0.0, 0.0), (0.1, -0.2), now=10.0, wrench_z=sagittal_model.weight)
+    assert controller.tick(10.049).command is None
+    out = controller.tick(10.05)
+    np.testing.assert_allclose(out.command, [-50 * 0.5 * 0.95, 80.0])  # ankle -40 clipped at the stale load
+    assert STALE in keys(out, Problem)
+    assert controller.tick(10.199).command.tolist() != [0.0, 0.0]
+    assert controller.tick(10.201).command.tolist() == [0.0, 0.0]
+    out = feed(controller, 0.5, (0.0, 0.0), now=10.3)  # resynchronised: an older stamp is accepted
+    assert out.command is not None and STALE in keys(out, Cleared)
+    assert controller.tick(10.31).command is None
+
+
+def test_zero_fallback(sagittal_model: RobotModel, table: GainTable) -> None:
+    """fallback 'zero' commands zero torque as soon as the joint states are stale."""
+    controller = make(sagittal_model, table, fallback='zero')
+    feed(controller, 1.0, (0.0, 0.0), (0.1, -0.2), now=10.0)
+    assert controller.tick(10.05).command.tolist() == [0.0, 0.0]
+
+
+def test_invalid_joint_states_do_not_keep_the_stream_alive(sagittal_model: RobotModel, table: GainTable) -> None:
+    """Only valid joint states reset the stale timer."""
+    controller = make(sagittal_model, table)
+    feed(controller, 1.0, (0.0, 0.0), now=10.0)
+    controller.on_joint_state(1.01, list(JOINTS), [math.nan, 0.0], [0.0, 0.0], 10.04)
+    assert STALE in keys(controller.tick(10.05), Problem)
+
+
+def test_non_finite_torque_is_replaced_by_zeros(sagittal_model: RobotModel, table: GainTable) -> None:
+    """Finite but huge gains whose product is inf − inf give zeros and a 'torque not finite' report."""
+    controller = make(sagittal_model, table)
+    publish_gains(controller, np.array([[1e308, 1e308, 0, 0], [0, 0, 0, 0]]))
+    out = feed(controller, 1.0, (10.0, -10.0))
+    assert out.command.tolist() == [0.0, 0.0] and TORQUE_NOT_FINITE in keys(out, Problem)
+    out = feed(controller, 1.01, (0.0, 0.0))
+    assert TORQUE_NOT_FINITE in keys(out, Cleared)
+
+
+# --- fuzzing --------------------------------------------------------------------------------------------------
+
+HOSTILE = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.sampled_from([1e308, -1e308, 1e-308]))
+
+
+@hsettings(max_examples=300, deadline=None)
+@given(gains=st.lists(HOSTILE, min_size=8, max_size=8), state=st.lists(HOSTILE, min_size=4, max_size=4),
+       desired=st.lists(HOSTILE, min_size=4, max_size=4), load=HOSTILE, stamp=st.floats(-1e9, 1e9),
+       now=st.floats(0.0, 1e9))
+def test_commands_are_always_finite_and_within_limits(
+        sagittal_model: RobotModel, table: GainTable, gains: list[float], state: list[float], desired: list[float],
+        load: float, stamp: float, now: float) -> None:
+    """Whatever K, x, x_d, load and times arrive, every command is finite and within ±effort limits."""
+    controller = make(sagittal_model, table, joints=('hip', 'ankle'))
+    limit = sagittal_model.effort_limit[::-1]
+    publish_gains(controller, np.array(gains).reshape(2, 4))
+    outputs = [
+        controller.on_foot_wrench(stamp, (0.0, 0.0, load, 0.0, 0.0, 0.0)),
+        controller.on_desired(stamp, list(JOINTS), desired[:2], desired[2:]),
+        controller.on_joint_state(stamp, list(JOINTS), state[:2], state[2:], now),
+        controller.tick(now + 1.0),
+        controller.tick(now + 10.0),
+    ]
+    for out in outputs:
+        if out.command is not None:
+            assert np.all(np.isfinite(out.command)) and np.all(np.abs(out.command) <= limit)
+
+
+@hsettings(max_examples=200, deadline=None)
+@given(gains=st.lists(st.floats(-1e308, 1e308), min_size=8, max_size=8),
+       state=st.lists(st.floats(-1e308, 1e308), min_size=4, max_size=4),
+       desired=st.lists(st.floats(-1e308, 1e308), min_size=4, max_size=4))
+def test_finite_inputs_are_always_commanded_within_limits(
+        sagittal_model: RobotModel, table: GainTable, gains: list[float], state: list[float],
+        desired: list[float]) -> None:
+    """Finite (possibly huge) inputs are all accepted and give control_torque's value or zeros when it overflows."""
+    controller = make(sagittal_model, table)
+    assert not keys(publish_gains(controller, np.array(gains).reshape(2, 4)), Problem)
+    controller.on_desired(1.0, list(JOINTS), desired[:2], desired[2:])
+    out = controller.on_joint_state(1.0, list(JOINTS), state[:2], state[2:], 0.0)
+    with np.errstate(all='ignore'):
+        expected = control_torque(np.array(gains).reshape(2, 4), np.array(state), np.array(desired),
+                                  bounds(sagittal_model, 0.5))
+    if np.all(np.isfinite(expected)):
+        np.testing.assert_array_equal(out.command, expected)
+    else:
+        assert out.command.tolist() == [0.0, 0.0] and TORQUE_NOT_FINITE in keys(out, Problem)
