@@ -224,9 +224,10 @@ class Peer:
             assert time.monotonic() < deadline, f'the controller never used the new inputs (expected {expected})'
 
     def starts(self, key: str) -> int:
-        """Episode starts of a problem (the 1 Hz summary repeats the message but carries no values)."""
+        """Episode starts of a problem (statuses tagged event=start; the 1 Hz summary is event=summary)."""
         return sum(1 for s in self.statuses
-                   if s.level != DiagnosticStatus.OK and s.message.startswith(key + ':') and s.values)
+                   if s.level != DiagnosticStatus.OK and s.message.startswith(key + ':')
+                   and any(kv.key == 'event' and kv.value == 'start' for kv in s.values))
 
     def clears(self, key: str) -> int:
         """Episode ends of a problem."""

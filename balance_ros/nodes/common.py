@@ -19,6 +19,7 @@ from typing import Any, TypeVar
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -74,7 +75,10 @@ def resolve_path(path: str) -> Path:
 
 class Diagnostics:
     """Publishes a node's health on /diagnostics: each problem once when it starts and once
-    when it clears (an episode), plus a 1 Hz summary of what is active."""
+    when it clears (an episode), plus a 1 Hz (wall-clock) summary of what is active.
+
+    Every status carries a KeyValue ``event``: ``start``, ``end`` or ``summary``.
+    """
 
     def __init__(self, node: Node, name: str | None = None) -> None:
         self._node = node
@@ -82,7 +86,7 @@ class Diagnostics:
         self._publisher = node.create_publisher(DiagnosticArray, "/diagnostics", RELIABLE)
         self._active: dict[str, tuple[int, str]] = {}
         self.episodes: dict[str, int] = {}
-        node.create_timer(1.0, self._summary)
+        node.create_timer(1.0, self._summary, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def problem(self, key: str, level: int, message: str, **values: Any) -> None:
         """Report a problem; repeated reports of an active problem are not republished."""
@@ -92,13 +96,13 @@ class Diagnostics:
         self.episodes[key] = self.episodes.get(key, 0) + 1
         log = self._node.get_logger().error if level >= ERROR else self._node.get_logger().warning
         log(f"{key}: {message}")
-        self._publish([(level, f"{key}: {message}", values)])
+        self._publish([(level, f"{key}: {message}", {"event": "start", **values})])
 
     def clear(self, key: str, message: str = "recovered") -> None:
         """End a problem's episode (published once)."""
         if self._active.pop(key, None) is not None:
             self._node.get_logger().info(f"{key}: {message}")
-            self._publish([(OK, f"{key}: {message}", {})])
+            self._publish([(OK, f"{key}: {message}", {"event": "end"})])
 
     def is_active(self, key: str) -> bool:
         """Whether a problem is in an open episode."""
@@ -106,15 +110,15 @@ class Diagnostics:
 
     def _summary(self) -> None:
         if not self._active:
-            self._publish([(OK, "ok", {})])
+            self._publish([(OK, "ok", {"event": "summary"})])
         else:
-            self._publish([(lvl, f"{key}: {msg}", {}) for key, (lvl, msg) in self._active.items()])
+            self._publish([(lvl, f"{key}: {msg}", {"event": "summary"}) for key, (lvl, msg) in self._active.items()])
 
     def _publish(self, statuses: Iterable[tuple[int, str, dict[str, Any]]]) -> None:
         array = DiagnosticArray()
         array.header.stamp = self._node.get_clock().now().to_msg()
         for level, message, values in statuses:
-            status = DiagnosticStatus(level=bytes([level]), name=self._name, message=message,
+            status = DiagnosticStatus(level=level, name=self._name, message=message,
                                       hardware_id="balance_ros")
             status.values = [KeyValue(key=str(k), value=str(v)) for k, v in values.items()]
             array.status.append(status)
