@@ -1,0 +1,329 @@
+"""The simulator node: Pinocchio physics of the robot, owner of /clock (docs/nodes.md).
+
+Each control period it publishes /clock, /foot/wrench, /push/applied and last /joint_states,
+all stamped with the sim time t_k.  In ``lockstep`` mode it then waits for the first command
+on /effort_controller/commands that arrives after that (at most ``lockstep_timeout`` wall
+seconds, else it holds the last command and reports "controller late"), and steps one period;
+/clock advances only when a period is stepped.  Lockstep starts once a controller is there (a
+subscriber of /joint_states and a publisher of commands).  In ``realtime`` mode it steps the
+physics against wall time, publishing /clock each physics step, and applies commands as they
+come.
+
+Behaviour on bad input (each a /diagnostics episode, the node keeps going): a command of the
+wrong size or with non-finite values is ignored (the last good one stays, and in lockstep it
+does not end the wait); a push request that is not a horizontal force at a height on the body,
+or is stamped before the last applied push, is ignored; one stamped in the past is applied at
+once ("push late").  A fall is an ERROR ('fell: …'); the robot stays frozen until
+/simulator/reset.  Commands received between a reset and the next published state were computed
+for the old state and are discarded (in lockstep the period is held at zero torque, so the next
+state is the rest state).
+
+The node itself runs on wall time: ``use_sim_time`` is forced false (it would otherwise wait for
+its own /clock), so its timers (the 1 Hz diagnostics) and /diagnostics stamps are wall time.
+The loop runs in its own thread; the executor (``common.run``) serves subscriptions, the reset
+service and timers, and every /diagnostics report is made from the executor's thread.
+"""
+
+from __future__ import annotations
+
+import queue
+import sys
+import threading
+import time
+import traceback
+from collections.abc import Callable
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import WrenchStamped
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+
+from balance_ros.core import interfaces
+from balance_ros.core.errors import ConfigError
+from balance_ros.core.model import load_model
+from balance_ros.core.simulation import LoopStatistics, Sample, Simulation, SimulatorSettings
+from balance_ros.nodes.common import ERROR, OK, RELIABLE, WARN, Diagnostics, read_settings, resolve_path, run
+
+LOOP_STATUS = "simulator/loop"
+"""Name of the 1 Hz /diagnostics status with the loop's latency and real-time factor."""
+DISCOVERY_POLL = 0.01
+"""Wall seconds between checks for a controller before lockstep starts."""
+BEHIND_PERIODS = 5
+"""Control periods the physics may lag wall time before it skips ahead ("behind real time")."""
+BEHIND_CLEAR = 1.0
+"""Wall seconds on schedule after which a "behind real time" episode ends (realtime mode)."""
+
+
+def stamp(seconds: float) -> Time:
+    """A sim time (s) as a message stamp."""
+    nanoseconds = int(round(seconds * 1e9))
+    return Time(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
+
+
+def wrench_message(seconds: float, frame: str, force: np.ndarray, moment: np.ndarray) -> WrenchStamped:
+    """A stamped wrench."""
+    msg = WrenchStamped()
+    msg.header.stamp = stamp(seconds)
+    msg.header.frame_id = frame
+    msg.wrench.force.x, msg.wrench.force.y, msg.wrench.force.z = (float(v) for v in force)
+    msg.wrench.torque.x, msg.wrench.torque.y, msg.wrench.torque.z = (float(v) for v in moment)
+    return msg
+
+
+class SimulatorNode(Node):
+    """Steps a :class:`Simulation` in lockstep with the controller or against wall time."""
+
+    def __init__(self) -> None:
+        super().__init__("simulator", parameter_overrides=[Parameter("use_sim_time", Parameter.Type.BOOL, False)])
+        self.add_on_set_parameters_callback(self._keep_wall_time)
+        self.settings = read_settings(self, SimulatorSettings)
+        self._engine = Simulation(load_model(resolve_path(self.settings.urdf), self.settings.push_frame),
+                                  self.settings)
+        self._order = self._engine.order
+        self._diagnostics = Diagnostics(self)
+        self._stats = LoopStatistics(self.settings.latency_window)
+        self._lock = threading.Condition()
+        self._stop = threading.Event()
+        self._awaiting = False
+        self._published_at = 0.0
+        self._reset_pending = False
+        self._status = "starting"
+        self._reports: queue.SimpleQueue[Callable[[], None]] = queue.SimpleQueue()
+        self._report_signal = self.create_guard_condition(self._drain_reports)
+
+        self._clock_pub = self.create_publisher(Clock, interfaces.CLOCK, RELIABLE)
+        self._wrench_pub = self.create_publisher(WrenchStamped, interfaces.FOOT_WRENCH, RELIABLE)
+        self._push_pub = self.create_publisher(WrenchStamped, interfaces.PUSH_APPLIED, RELIABLE)
+        self._joint_pub = self.create_publisher(JointState, interfaces.JOINT_STATES, RELIABLE)
+        self._loop_pub = self.create_publisher(DiagnosticArray, interfaces.DIAGNOSTICS, RELIABLE)
+        self._command_sub = self.create_subscription(
+            Float64MultiArray, interfaces.EFFORT_COMMANDS, self._on_command, RELIABLE)
+        self.create_subscription(WrenchStamped, interfaces.PUSH_REQUEST, self._on_push, RELIABLE)
+        self.create_service(Trigger, interfaces.RESET_SERVICE, self._on_reset)
+        self.create_timer(1.0, self._publish_loop_status)
+
+        st = self.settings
+        self.get_logger().info(
+            f"{st.mode}: joints {list(st.joints)}, control period {st.control_period} s, physics "
+            f"{st.physics_dt} s; owns /clock and runs on wall time (use_sim_time forced false)")
+        self._thread = threading.Thread(target=self._run, name="simulator-loop", daemon=True)
+        self._thread.start()
+
+    def close(self) -> None:
+        """Stop the loop thread (called by ``common.run`` before the node is destroyed)."""
+        self._stop.set()
+        with self._lock:
+            self._lock.notify_all()
+        self._thread.join(timeout=5.0)
+
+    # ---- executor thread: parameters, subscriptions, service, timer, reports
+
+    def _keep_wall_time(self, parameters: list[Parameter]) -> SetParametersResult:
+        if any(p.name == "use_sim_time" and p.value for p in parameters):
+            return SetParametersResult(successful=False, reason="the simulator owns /clock and runs on wall time")
+        return SetParametersResult(successful=True)
+
+    def _on_command(self, msg: Float64MultiArray) -> None:
+        received = time.perf_counter()
+        try:
+            torque = self._engine.clip_command(self._order.to_model(msg.data))
+        except ConfigError as exc:
+            self._diagnostics.problem("bad command", WARN, f"{exc}; holding the last good command")
+            return
+        self._diagnostics.clear("bad command")
+        with self._lock:
+            if not self._reset_pending:
+                self._engine.command(torque)
+            if self._awaiting:
+                self._awaiting = False
+                self._stats.latency(received - self._published_at)
+                self._lock.notify_all()
+
+    def _on_push(self, msg: WrenchStamped) -> None:
+        seconds = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        w = msg.wrench
+        with self._lock:
+            outcome = self._engine.request(
+                seconds, [w.force.x, w.force.y, w.force.z], [w.torque.x, w.torque.y, w.torque.z])
+        if not outcome.accepted:
+            self._diagnostics.problem("push rejected", WARN, outcome.problem)
+            return
+        self._diagnostics.clear("push rejected")
+        if outcome.problem:
+            self._diagnostics.problem("push late", WARN, outcome.problem)
+        else:
+            self._diagnostics.clear("push late")
+
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        with self._lock:
+            self._engine.reset()
+            self._reset_pending = True
+            now = self._engine.time
+        self._sync_fall()
+        response.success = True
+        response.message = f"reset to rest at t = {now:.3f} s"
+        return response
+
+    def _sync_fall(self) -> None:
+        """Report the engine's fall state: an ERROR episode while fallen, cleared after a reset."""
+        with self._lock:
+            reason = self._engine.fall
+        if reason is None:
+            self._diagnostics.clear("fell", "reset to rest")
+        else:
+            self._diagnostics.problem("fell", ERROR, reason)
+
+    def _drain_reports(self) -> None:
+        while not self._reports.empty():
+            self._reports.get()()
+
+    def _publish_loop_status(self) -> None:
+        with self._lock:
+            values = self._stats.summary()
+            values["sim_time"] = self._engine.time
+        status = DiagnosticStatus(level=OK, name=LOOP_STATUS, message=self._status,
+                                  hardware_id="balance_ros")
+        status.values = [KeyValue(key=k, value=f"{v:.6g}") for k, v in values.items()]
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self._loop_pub.publish(array)
+
+    # ---- loop thread
+
+    def _report(self, action: Callable[[], None]) -> None:
+        """Have the executor's thread run a /diagnostics report (Diagnostics is not thread-safe)."""
+        self._reports.put(action)
+        self._report_signal.trigger()
+
+    def _run(self) -> None:
+        try:
+            if self.settings.mode == "lockstep":
+                self._lockstep()
+            else:
+                self._realtime()
+        except Exception:  # noqa: BLE001 - a dead loop thread must not leave a silent, frozen simulator
+            if self.context.ok() and not self._stop.is_set():
+                self.get_logger().fatal(f"simulation loop failed:\n{traceback.format_exc()}")
+                self.context.try_shutdown()
+
+    def _boundary(self) -> Sample:
+        """At a period boundary (lock held): the sample to publish; start waiting for its answer."""
+        sample = self._engine.sample()
+        self._reset_pending = False
+        self._awaiting = True
+        self._stats.period(sample.time, time.perf_counter())
+        return sample
+
+    def _publish(self, sample: Sample) -> None:
+        """/clock, /foot/wrench, /push/applied, then /joint_states, all at the sample's time."""
+        self._clock_pub.publish(Clock(clock=stamp(sample.time)))
+        self._wrench_pub.publish(wrench_message(sample.time, "foot", sample.ground.force, sample.ground.moment))
+        self._push_pub.publish(wrench_message(sample.time, "world", sample.push_force, sample.push_moment))
+        msg = JointState(name=list(self._order.names), position=self._order.from_model(sample.position).tolist(),
+                         velocity=self._order.from_model(sample.velocity).tolist(),
+                         effort=self._order.from_model(sample.effort).tolist())
+        msg.header.stamp = stamp(sample.time)
+        self._published_at = time.perf_counter()
+        self._joint_pub.publish(msg)
+
+    def _after_publish(self, sample: Sample, fall_reported: bool) -> bool:
+        """Report a new fall; stop at the end of ``duration``.  Returns whether a fall is reported."""
+        if sample.fall is not None and not fall_reported:
+            self._report(self._sync_fall)
+        duration = self.settings.duration
+        if duration > 0 and sample.time >= duration - self.settings.physics_dt / 2:
+            self.get_logger().info(f"duration {duration} s reached; stopping")
+            self._stop.set()
+            self.context.try_shutdown()
+        return sample.fall is not None
+
+    def _wait_for_controller(self) -> None:
+        self._status = "waiting for a controller"
+        self.get_logger().info(f"waiting for a subscriber of {interfaces.JOINT_STATES} and a publisher of "
+                               f"{interfaces.EFFORT_COMMANDS}")
+        while not self._stop.wait(DISCOVERY_POLL):
+            if self._joint_pub.get_subscription_count() and self._command_sub.get_publisher_count():
+                return
+
+    def _lockstep(self) -> None:
+        self._wait_for_controller()
+        self._status = "lockstep"
+        timeout = self.settings.lockstep_timeout
+        with self._lock:
+            sample = self._boundary()
+        late = fallen = False
+        while not self._stop.is_set():
+            self._publish(sample)
+            fallen = self._after_publish(sample, fallen)
+            with self._lock:
+                answered = self._lock.wait_for(lambda: not self._awaiting or self._stop.is_set(), timeout)
+                if self._stop.is_set():
+                    return
+                if not answered:
+                    self._stats.missed()
+                self._awaiting = False
+                self._engine.step_period()
+                sample = self._boundary()
+            if late == answered:
+                late = not answered
+                self._report(self._late_report(late))
+
+    def _late_report(self, late: bool) -> Callable[[], None]:
+        if late:
+            message = (f"no command within lockstep_timeout = {self.settings.lockstep_timeout} s; "
+                       f"holding the last command")
+            return lambda: self._diagnostics.problem("controller late", WARN, message)
+        return lambda: self._diagnostics.clear("controller late")
+
+    def _realtime(self) -> None:
+        self._status = "realtime"
+        dt, limit = self.settings.physics_dt, BEHIND_PERIODS * self.settings.control_period
+        with self._lock:
+            sample = self._boundary()
+        self._publish(sample)
+        fallen = self._after_publish(sample, False)
+        deadline = last_behind = time.perf_counter()
+        behind = False
+        while not self._stop.is_set():
+            deadline += dt
+            now = time.perf_counter()
+            if now - deadline > limit:
+                if not behind:
+                    self._report(self._behind_report(True, now - deadline))
+                behind, last_behind, deadline = True, now, now
+            elif behind and now - last_behind > BEHIND_CLEAR:
+                behind = False
+                self._report(self._behind_report(False, 0.0))
+            if deadline > now:
+                self._stop.wait(deadline - now)
+            with self._lock:
+                self._engine.step()
+                sample = self._boundary() if self._engine.at_period_boundary else None
+                sim_time = self._engine.time
+            if sample is None:
+                self._clock_pub.publish(Clock(clock=stamp(sim_time)))
+            else:
+                self._publish(sample)
+                fallen = self._after_publish(sample, fallen)
+
+    def _behind_report(self, behind: bool, lag: float) -> Callable[[], None]:
+        if behind:
+            message = f"physics fell {lag:.4f} s behind wall time; skipping ahead"
+            return lambda: self._diagnostics.problem("behind real time", WARN, message)
+        return lambda: self._diagnostics.clear("behind real time")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the simulator node."""
+    return run(SimulatorNode, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
