@@ -1,0 +1,57 @@
+# Push scenarios, replayed by push_player. Regenerate the shipped bags after editing:
+#   balance-make-bags --config config/push_scenarios.yaml --output-dir bags
+# Each scenario becomes bags/<name>/: /push/request WrenchStamped messages stamped in seconds
+# from the scenario start: a start request with the push wrench, an end request with a zero
+# wrench, and a last zero request when the recovery time is over.
+#
+# A push: kind impulse (size in N·s, lasting 0.1 s) or constant (size in N, lasting `duration` s);
+# height in m above the sole, or `head` (the push frame's upright height, 1.4918 m); direction in
+# rad (0 forward +x, clockwise seen from above positive) or forward/backward; start in s.
+# Pushes must not overlap; one starting exactly when the previous ends replaces it at once.
+# `recovery`: seconds after the last push ends before the scenario ends.
+model:
+  urdf: ../urdf/sagittal.urdf     # relative to this file
+  push_frame: head
+
+scenarios:
+  impulse_series:
+    description: >
+      Paper Fig. 3: impulsive pushes at the head of 2.5, 5, 8, 10 and 11 N·s forward,
+      each followed by 4.4 s to recover.
+    pushes:
+      - {kind: impulse, size: 2.5, height: head, direction: forward, start: 0.5}
+      - {kind: impulse, size: 5.0, height: head, direction: forward, start: 5.0}
+      - {kind: impulse, size: 8.0, height: head, direction: forward, start: 9.5}
+      - {kind: impulse, size: 10.0, height: head, direction: forward, start: 14.0}
+      - {kind: impulse, size: 11.0, height: head, direction: forward, start: 18.5}
+    recovery: 4.0
+
+  constant_series:
+    description: >
+      Paper Fig. 4: constant pushes at the head of 10, 20, 30, 35 and 40 N forward, each held
+      4 s, then released with 4 s to recover. The shipped gain tables recover head constant
+      pushes up to 30 N, so the last two (paper sizes) are beyond them for now.
+    pushes:
+      - {kind: constant, size: 10.0, height: head, direction: forward, start: 0.5, duration: 4.0}
+      - {kind: constant, size: 20.0, height: head, direction: forward, start: 8.5, duration: 4.0}
+      - {kind: constant, size: 30.0, height: head, direction: forward, start: 16.5, duration: 4.0}
+      - {kind: constant, size: 35.0, height: head, direction: forward, start: 24.5, duration: 4.0}
+      - {kind: constant, size: 40.0, height: head, direction: forward, start: 32.5, duration: 4.0}
+    recovery: 4.0
+
+  mixed_sequence:
+    description: >
+      Like paper Fig. 5: an 8.5 s sequence of impulsive and constant pushes of changing size
+      and height (legs 0.5 m, torso 1.1 m, head), forward and backward, then 4 s to recover.
+      Sizes stay well inside what the shipped tables recover (head impulses 11 N·s, head
+      constant 30 N, torso constant 45 N, legs 60 N).
+    pushes:
+      - {kind: impulse, size: 6.0, height: head, direction: forward, start: 0.5}
+      - {kind: constant, size: 25.0, height: 1.1, direction: backward, start: 1.5, duration: 1.5}
+      - {kind: constant, size: 35.0, height: 0.5, direction: backward, start: 3.0, duration: 1.0}
+      - {kind: impulse, size: 7.0, height: 1.1, direction: forward, start: 4.8}
+      - {kind: constant, size: 15.0, height: head, direction: forward, start: 5.5, duration: 1.0}
+      - {kind: constant, size: 30.0, height: 1.1, direction: forward, start: 6.5, duration: 1.0}
+      - {kind: impulse, size: 5.0, height: head, direction: backward, start: 7.8}
+      - {kind: constant, size: 40.0, height: 0.5, direction: backward, start: 8.0, duration: 0.5}
+    recovery: 4.0

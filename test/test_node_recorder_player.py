@@ -1,0 +1,274 @@
+"""recorder and push_player over real DDS: each node in its own process, this test as the peer
+(publishing /clock itself)."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+import rclpy
+import yaml
+from geometry_msgs.msg import WrenchStamped
+from rclpy.duration import Duration
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.publisher import Publisher
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
+from rosbags.rosbag2 import Reader as RosbagsReader
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from balance_ros.core.bag_io import BagReader, BagWriter
+from balance_ros.core.interfaces import CLOCK, EFFORT_COMMANDS, GAINS, JOINT_STATES, PUSH_REQUEST, SUITE_TOPICS
+from balance_ros.core.recording import NS, load_push_schedule, ns_to_stamp, stamp_to_ns, to_ns
+from balance_ros.nodes.common import RELIABLE
+from balance_ros.nodes.recorder import Recorder
+
+REPO = Path(__file__).resolve().parents[1]
+N_MESSAGES = 1000
+RATE_HZ = 1000.0
+CLOCK_EVERY = 10
+N_QUEUED = 300
+MS = 1_000_000
+KEEP_EVERY_MESSAGE = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+                                depth=N_MESSAGES)
+"""The test publishers: the suite's QoS, but every message kept until acknowledged, so that a
+transport hiccup on this loaded machine is repaired and only the recorder could lose one."""
+CLOCK_START = 100 * NS
+STEP = to_ns(0.01)
+
+
+@dataclass
+class Peer:
+    """This test's own ROS node and executor."""
+
+    node: Node
+    executor: SingleThreadedExecutor
+
+    def wait_until(self, condition: Callable[[], bool], timeout: float, what: str,
+                   process: subprocess.Popen | None = None) -> None:
+        """Spin until ``condition()`` holds; fail after ``timeout`` wall seconds or if ``process`` died."""
+        deadline = time.monotonic() + timeout
+        while not condition():
+            if process is not None and process.poll() is not None:
+                pytest.fail(f"node exited with {process.returncode} while waiting for {what}")
+            if time.monotonic() > deadline:
+                pytest.fail(f"timed out after {timeout} s waiting for {what}")
+            self.executor.spin_once(timeout_sec=0.01)
+
+
+@pytest.fixture
+def peer() -> Iterator[Peer]:
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node("test_peer", context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    yield Peer(node, executor)
+    executor.shutdown()
+    node.destroy_node()
+    rclpy.try_shutdown(context=context)
+
+
+@pytest.fixture
+def launch(tmp_path: Path) -> Iterator[Callable[..., subprocess.Popen]]:
+    """Start a node process (sim time, output to files); stopped at teardown if still running."""
+    processes: list[subprocess.Popen] = []
+
+    def start(name: str, **parameters: object) -> subprocess.Popen:
+        args = [sys.executable, "-m", f"balance_ros.nodes.{name}", "--ros-args", "-p", "use_sim_time:=true"]
+        for key, value in parameters.items():
+            args += ["-p", f"{key}:={value}"]
+        out = open(tmp_path / f"{name}.out", "w")  # noqa: SIM115 - closed by the process ending
+        err = open(tmp_path / f"{name}.err", "w")  # noqa: SIM115
+        process = subprocess.Popen(args, cwd=REPO, stdout=out, stderr=err)
+        out.close()
+        err.close()
+        processes.append(process)
+        return process
+
+    yield start
+    for process in processes:
+        if process.poll() is None:
+            process.kill()
+            process.wait(timeout=10)
+
+
+def stderr_of(tmp_path: Path, name: str) -> str:
+    return (tmp_path / f"{name}.err").read_text()
+
+
+# --------------------------------------------------------------------------- recorder
+
+
+def _joint_state(i: int) -> JointState:
+    msg = JointState(name=["ankle", "hip"], position=[float(i), -float(i)], velocity=[0.5, 0.25], effort=[1.0, 2.0])
+    msg.header.stamp.sec, msg.header.stamp.nanosec = ns_to_stamp(CLOCK_START + i * MS)
+    return msg
+
+
+def _acknowledged(publishers: dict[str, Publisher]) -> None:
+    for topic, publisher in publishers.items():
+        assert publisher.wait_for_all_acked(Duration(seconds=30)), f"{topic} not acknowledged"
+
+
+def test_recorder_loses_no_message_and_finalizes_on_sigterm(peer: Peer, launch: Callable[..., subprocess.Popen],
+                                                             tmp_path: Path) -> None:
+    bag = tmp_path / "run_bag"
+    recorder = launch("recorder", output=str(bag))
+    node = peer.node
+    publishers = {
+        CLOCK: node.create_publisher(Clock, CLOCK, KEEP_EVERY_MESSAGE),
+        JOINT_STATES: node.create_publisher(JointState, JOINT_STATES, KEEP_EVERY_MESSAGE),
+        EFFORT_COMMANDS: node.create_publisher(Float64MultiArray, EFFORT_COMMANDS, KEEP_EVERY_MESSAGE),
+    }
+    peer.wait_until(lambda: all(p.get_subscription_count() >= 1 for p in publishers.values()), 30.0,
+                    "the recorder's subscriptions", recorder)
+    begin = time.monotonic()
+    for i in range(N_MESSAGES):
+        state = _joint_state(i)
+        if i % CLOCK_EVERY == 0:
+            publishers[CLOCK].publish(Clock(clock=state.header.stamp))
+        publishers[JOINT_STATES].publish(state)
+        publishers[EFFORT_COMMANDS].publish(Float64MultiArray(data=[float(i), 2.0 * i]))
+        time.sleep(max(0.0, begin + (i + 1) / RATE_HZ - time.monotonic()))
+    _acknowledged(publishers)
+    recorder.send_signal(signal.SIGTERM)
+    assert recorder.wait(timeout=30) == 0, stderr_of(tmp_path, "recorder")
+    assert (bag / "metadata.yaml").is_file()
+
+    published = {CLOCK: N_MESSAGES // CLOCK_EVERY, JOINT_STATES: N_MESSAGES, EFFORT_COMMANDS: N_MESSAGES}
+    with RosbagsReader(bag) as reader:
+        connections = {c.topic: c for c in reader.connections}
+        assert {t: c.msgtype for t, c in connections.items()} == SUITE_TOPICS
+        assert {t: connections[t].msgcount for t in published} == published
+        qos = {t: c.ext.offered_qos_profiles[0] for t, c in connections.items()}
+        assert qos[GAINS].durability.name == "TRANSIENT_LOCAL" and qos[GAINS].depth == 1
+        assert qos[JOINT_STATES].reliability.name == "RELIABLE" and qos[JOINT_STATES].depth == 100
+        states = [(t, bytes(d)) for c, t, d in reader.messages([connections[JOINT_STATES]])]
+    ours = BagReader(bag)
+    assert {t: ours.message_count(t) for t in published} == published
+    assert [m.data for m in ours.messages(JOINT_STATES)] == [d for _, d in states]
+
+    decoded = [deserialize_message(d, JointState) for _, d in states]
+    assert [m.position[0] for m in decoded] == [float(i) for i in range(N_MESSAGES)]  # in order
+    log_times = [t for t, _ in states]
+    assert log_times == sorted(log_times)
+    assert CLOCK_START <= log_times[0] and log_times[-1] < CLOCK_START + N_MESSAGES * MS  # sim time
+    last_command = list(ours.messages(EFFORT_COMMANDS))[-1]
+    assert deserialize_message(last_command.data, Float64MultiArray).data.tolist() == [999.0, 1998.0]
+    info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert info["custom_data"]["log_time"] == "sim time (/clock)"
+
+
+def test_recorder_close_writes_what_is_still_queued(peer: Peer, tmp_path: Path) -> None:
+    bag = tmp_path / "queued_bag"
+    rclpy.init(args=["--ros-args", "-p", f"output:={bag}", "-p", f"topics:=['{JOINT_STATES}']"])
+    try:
+        recorder = Recorder()  # never spun: everything it receives stays queued
+        publishers = {JOINT_STATES: peer.node.create_publisher(JointState, JOINT_STATES, KEEP_EVERY_MESSAGE)}
+        peer.wait_until(lambda: publishers[JOINT_STATES].get_subscription_count() >= 1, 30.0,
+                        "the recorder's subscription")
+        for i in range(N_QUEUED):
+            publishers[JOINT_STATES].publish(_joint_state(i))
+        _acknowledged(publishers)
+        recorder.close()
+        recorder.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+    reader = BagReader(bag)
+    assert reader.topics == {JOINT_STATES: SUITE_TOPICS[JOINT_STATES]}
+    positions = [deserialize_message(m.data, JointState).position[0] for m in reader.messages()]
+    assert positions == [float(i) for i in range(N_QUEUED)]
+
+
+def test_recorder_refuses_an_existing_bag(launch: Callable[..., subprocess.Popen], tmp_path: Path) -> None:
+    bag = tmp_path / "old_bag"
+    with BagWriter(bag) as writer:
+        writer.add_topic(JOINT_STATES, SUITE_TOPICS[JOINT_STATES])
+    before = sorted(p.name for p in bag.iterdir())
+    recorder = launch("recorder", output=str(bag), topics=f"['{JOINT_STATES}']")
+    assert recorder.wait(timeout=30) == 2
+    assert "overwrite" in stderr_of(tmp_path, "recorder")
+    assert sorted(p.name for p in bag.iterdir()) == before
+
+
+# --------------------------------------------------------------------------- push_player
+
+
+def test_player_replays_a_push_bag_shifted_and_ahead_of_time(peer: Peer, launch: Callable[..., subprocess.Popen],
+                                                             tmp_path: Path) -> None:
+    bag = REPO / "bags" / "impulse_series"
+    schedule = load_push_schedule(bag)
+    start_delay, lead = to_ns(1.0), to_ns(0.5)
+    player = launch("push_player", bag=str(bag), start_delay=1.0, lead_time=0.5, tail=0.0, exit_when_done=True)
+    node = peer.node
+    now = [CLOCK_START]
+    received: list[tuple[WrenchStamped, int]] = []
+    node.create_subscription(WrenchStamped, PUSH_REQUEST, lambda m: received.append((m, now[0])), RELIABLE)
+    clock_publisher = node.create_publisher(Clock, CLOCK, RELIABLE)
+
+    def publish_clock() -> None:
+        msg = Clock()
+        msg.clock.sec, msg.clock.nanosec = ns_to_stamp(now[0])
+        clock_publisher.publish(msg)
+
+    # The player's time source and its own /clock subscription.
+    peer.wait_until(lambda: clock_publisher.get_subscription_count() >= 2, 30.0, "the player's /clock", player)
+    ticks = time.monotonic()
+
+    def started() -> bool:
+        nonlocal ticks
+        if time.monotonic() - ticks > 0.05:  # the clock stands still until the player starts
+            publish_clock()
+            ticks = time.monotonic()
+        return "scenario starts at sim time" in stderr_of(tmp_path, "push_player")
+
+    peer.wait_until(started, 30.0, "the player to start", player)
+    t_start = CLOCK_START + start_delay
+
+    for i, request in enumerate(schedule):
+        due = t_start + request.stamp_ns - lead
+        while now[0] < due:
+            assert len(received) == i, f"request {i} arrived at {now[0]}, before {due}"
+            now[0] = min(now[0] + STEP, due)
+            publish_clock()
+            peer.executor.spin_once(timeout_sec=0.0005)
+        peer.wait_until(lambda: len(received) > i, 20.0, f"request {i}", player)  # the clock holds at `due`
+
+    assert len(received) == len(schedule)
+    for (msg, arrival), request in zip(received, schedule):
+        stamp = stamp_to_ns(msg.header.stamp.sec, msg.header.stamp.nanosec)
+        assert stamp == t_start + request.stamp_ns
+        assert stamp - arrival >= lead
+        assert msg.header.frame_id == "world"
+        force, torque = msg.wrench.force, msg.wrench.torque
+        assert (force.x, force.y, force.z, torque.x, torque.y, torque.z) == request.force + request.torque
+
+    now[0] = t_start + schedule[-1].stamp_ns
+    publish_clock()
+    peer.wait_until(lambda: player.poll() is not None, 20.0, "the player to exit when done")
+    assert player.returncode == 0, stderr_of(tmp_path, "push_player")
+
+
+@pytest.mark.parametrize("topic, type_name, expected", [
+    ("/push/other", SUITE_TOPICS[PUSH_REQUEST], "has no topic /push/request"),
+    (PUSH_REQUEST, "std_msgs/msg/Float64MultiArray", "topic /push/request"),
+])
+def test_player_refuses_a_bag_without_the_push_topic(launch: Callable[..., subprocess.Popen], tmp_path: Path,
+                                                     topic: str, type_name: str, expected: str) -> None:
+    bag = tmp_path / "bad_bag"
+    with BagWriter(bag) as writer:
+        writer.add_topic(topic, type_name)
+    player = launch("push_player", bag=str(bag))
+    assert player.wait(timeout=30) == 2
+    err = stderr_of(tmp_path, "push_player")
+    assert expected in err and str(bag) in err
