@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import signal
 import sys
 from collections.abc import Callable, Iterable
 from pathlib import Path
@@ -126,12 +125,11 @@ class Diagnostics:
 
 
 def run(make_node: Callable[[], Node], argv: list[str] | None = None) -> int:
-    """Standard node main: init, build, spin until SIGINT/SIGTERM, clean shutdown.
+    """Standard node main: init, build, spin until SIGINT/SIGTERM (rclpy's handlers), clean shutdown.
 
     A BalanceError while building the node (bad parameter, bad file) is printed and exits 2.
     """
-    rclpy.init(args=argv if argv is not None else sys.argv)
-    signal.signal(signal.SIGTERM, lambda *_: rclpy.try_shutdown())
+    rclpy.init(args=argv if argv is not None else sys.argv)  # installs SIGINT and SIGTERM handlers
     node = None
     try:
         node = make_node()
