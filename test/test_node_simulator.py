@@ -317,7 +317,9 @@ class TestLockstep:
         """The 1 Hz 'simulator/loop' status reports latency percentiles and the real-time factor."""
         mark = len(peer.statuses)
         status = peer.wait_status(OK, 'lockstep', name='simulator/loop', after=mark)
-        values = {kv.key: float(kv.value) for kv in status.values}
+        values = {kv.key: kv.value for kv in status.values}
+        assert values.pop('event') == 'summary'
+        values = {key: float(value) for key, value in values.items()}
         assert 0 < values['latency_p50_ms'] <= values['latency_p99_ms'] <= values['latency_max_ms']
         assert values['real_time_factor'] > 0 and values['latency_samples'] > 10
 

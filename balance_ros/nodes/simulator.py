@@ -38,6 +38,8 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock as WallClock
+from rclpy.clock import ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
@@ -107,7 +109,7 @@ class SimulatorNode(Node):
             Float64MultiArray, interfaces.EFFORT_COMMANDS, self._on_command, RELIABLE)
         self.create_subscription(WrenchStamped, interfaces.PUSH_REQUEST, self._on_push, RELIABLE)
         self.create_service(Trigger, interfaces.RESET_SERVICE, self._on_reset)
-        self.create_timer(1.0, self._publish_loop_status)
+        self.create_timer(1.0, self._publish_loop_status, clock=WallClock(clock_type=ClockType.STEADY_TIME))
 
         st = self.settings
         self.get_logger().info(
@@ -190,7 +192,8 @@ class SimulatorNode(Node):
             values["sim_time"] = self._engine.time
         status = DiagnosticStatus(level=OK, name=LOOP_STATUS, message=self._status,
                                   hardware_id="balance_ros")
-        status.values = [KeyValue(key=k, value=f"{v:.6g}") for k, v in values.items()]
+        status.values = [KeyValue(key="event", value="summary")] + [
+            KeyValue(key=k, value=f"{v:.6g}") for k, v in values.items()]
         array = DiagnosticArray(status=[status])
         array.header.stamp = self.get_clock().now().to_msg()
         self._loop_pub.publish(array)
