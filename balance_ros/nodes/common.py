@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import sys
+import typing
 from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any, TypeVar
@@ -23,7 +24,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from balance_ros.core.errors import BalanceError
+from balance_ros.core.errors import BalanceError, ConfigError
 
 T = TypeVar("T")
 
@@ -41,18 +42,40 @@ LATCHED = QoSProfile(
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 
 
-def _parameter_value(value: Any) -> Any:
-    return list(value) if isinstance(value, tuple) else value
+def _coerce(name: str, hint: Any, value: Any) -> Any:
+    """A parameter value as the settings field's type (ints accepted for floats, lists as tuples)."""
+    args = typing.get_args(hint)
+    if type(None) in args:
+        if value is None:
+            return None
+        hint = next(a for a in args if a is not type(None))
+    if typing.get_origin(hint) is tuple:
+        if value is None:
+            return ()
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(f"parameter '{name}' = {value!r}: must be a list")
+        return tuple(_coerce(name, typing.get_args(hint)[0], v) for v in value)
+    if hint is float and isinstance(value, (int, float)) and not isinstance(value, bool):
+        return float(value)
+    if hint in (int, bool, str) and type(value) is hint:
+        return value
+    raise ConfigError(f"parameter '{name}' = {value!r}: must be a {getattr(hint, '__name__', hint)}")
 
 
 def read_settings(node: Node, cls: type[T]) -> T:
-    """Declare one parameter per settings field (default, doc) and build the settings."""
+    """Declare one parameter per settings field (default, doc) and build the settings.
+
+    Parameters are declared dynamically typed and converted to the field's type here, so a
+    wrong type (or an int for a float) gets a ConfigError naming the parameter.
+    """
+    hints = typing.get_type_hints(cls)
     values = {}
     for field in dataclasses.fields(cls):
-        descriptor = ParameterDescriptor(description=field.metadata.get("doc", ""))
+        descriptor = ParameterDescriptor(description=field.metadata.get("doc", ""), dynamic_typing=True)
         default = field.default if field.default is not dataclasses.MISSING else field.default_factory()
-        value = node.declare_parameter(field.name, _parameter_value(default), descriptor).value
-        values[field.name] = tuple(value) if isinstance(value, list) else value
+        initial = list(default) if isinstance(default, tuple) else default
+        value = node.declare_parameter(field.name, initial, descriptor).value
+        values[field.name] = _coerce(field.name, hints[field.name], value)
     return cls(**values)
 
 
@@ -93,8 +116,11 @@ class Diagnostics:
             return
         self._active[key] = (level, message)
         self.episodes[key] = self.episodes.get(key, 0) + 1
-        log = self._node.get_logger().error if level >= ERROR else self._node.get_logger().warning
-        log(f"{key}: {message}")
+        # rclpy refuses one call site logging at two severities: keep the two calls apart
+        if level >= ERROR:
+            self._node.get_logger().error(f"{key}: {message}")
+        else:
+            self._node.get_logger().warning(f"{key}: {message}")
         self._publish([(level, f"{key}: {message}", {"event": "start", **values})])
 
     def clear(self, key: str, message: str = "recovered") -> None:
