@@ -34,7 +34,9 @@ class SchedulerSettings(RobotSettings):
                                   "gain table of constant pushes, absolute or relative to the package share directory")
     impulse_hold: float = setting(
         3.0, "after an impulse ends, keep its gains this long (s): the paper's 'last detected push'")
-    rest_height: float = setting(1.1, "height (m) whose size-0 impulse gains are used when no push is known")
+    rest_height: float = setting(
+        1.4918, "height (m) whose size-0 impulse gains are used when no push is known (default: the sagittal "
+                "head, as the torque controller's startup gains)")
 
     def __post_init__(self) -> None:
         super().__post_init__()
