@@ -15,7 +15,7 @@ from balance_ros.core.model import RobotModel
 from balance_ros.core.push import PushKind
 from balance_ros.core.scheduling import GainScheduler, Schedule, SchedulerSettings
 
-HEAD = 1.4918
+REST = SchedulerSettings().rest_height
 
 
 @pytest.fixture(scope='module')
@@ -81,7 +81,7 @@ def test_ended_impulse_is_held_then_expires(sagittal_model: RobotModel, tables: 
         _assert_lookup(held, impulse, 4.2, 1.05, 0.0)
         assert held.reason.startswith('last impulse held')
     expired = scheduler.schedule(_estimate(1.62, PushKind.IMPULSE, 4.2, 1.05, 0.0, elapsed=0.62))
-    _assert_lookup(expired, impulse, 0.0, 1.1, 0.0)
+    _assert_lookup(expired, impulse, 0.0, REST, 0.0)
     assert expired.reason == 'impulse hold expired'
     # the next impulse (seen only once it has ended) is held afresh
     again = scheduler.schedule(_estimate(2.5, PushKind.IMPULSE, 6.0, 0.5, math.pi, elapsed=0.2))
@@ -100,7 +100,7 @@ def test_zero_hold_drops_the_ended_impulse_at_once(sagittal_model: RobotModel, t
     """With impulse_hold 0 an ended impulse gives the size-0 gains."""
     scheduler = _scheduler(sagittal_model, tables, impulse_hold=0.0)
     schedule = scheduler.schedule(_estimate(1.2, PushKind.IMPULSE, 4.0, 1.1, 0.0, elapsed=0.2))
-    _assert_lookup(schedule, tables[PushKind.IMPULSE], 0.0, 1.1, 0.0)
+    _assert_lookup(schedule, tables[PushKind.IMPULSE], 0.0, REST, 0.0)
 
 
 @pytest.mark.parametrize('kind, size, height, direction, clamped', [
