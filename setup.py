@@ -16,6 +16,15 @@ SHARE_DIRS = ('gain_tables', 'config', 'urdf', 'bags', 'launch')
 CONSOLE_SCRIPTS = [
     'balance-optimize = balance_ros.tools.optimize:main',
     'balance-report = balance_ros.tools.report:main',
+    'balance-demo = balance_ros.tools.demo:main',
+    'balance-make-bags = balance_ros.tools.make_bags:main',
+    'balance-params = balance_ros.tools.params:main',
+    'simulator = balance_ros.nodes.simulator:main',
+    'push_estimator = balance_ros.nodes.push_estimator:main',
+    'gain_scheduler = balance_ros.nodes.gain_scheduler:main',
+    'torque_controller = balance_ros.nodes.torque_controller:main',
+    'recorder = balance_ros.nodes.recorder:main',
+    'push_player = balance_ros.nodes.push_player:main',
 ]
 
 

@@ -42,16 +42,14 @@ scenarios:
   mixed_sequence:
     description: >
       Like paper Fig. 5: an 8.5 s sequence of impulsive and constant pushes of changing size
-      and height (legs 0.5 m, torso 1.1 m, head), forward and backward, then 4 s to recover.
-      Sizes stay well inside what the shipped tables recover (head impulses 11 N·s, head
-      constant 30 N, torso constant 45 N, legs 60 N).
+      and height (legs 0.5 m, torso 1.1 m, head), forward and backward, each followed by
+      0.6-1 s before the next, then 4 s to recover. Sizes stay well inside what the shipped
+      tables recover (head impulses 11 N·s, head constant 30 N, torso constant 45 N, legs 60 N).
     pushes:
-      - {kind: impulse, size: 6.0, height: head, direction: forward, start: 0.5}
-      - {kind: constant, size: 25.0, height: 1.1, direction: backward, start: 1.5, duration: 1.5}
-      - {kind: constant, size: 35.0, height: 0.5, direction: backward, start: 3.0, duration: 1.0}
-      - {kind: impulse, size: 7.0, height: 1.1, direction: forward, start: 4.8}
-      - {kind: constant, size: 15.0, height: head, direction: forward, start: 5.5, duration: 1.0}
-      - {kind: constant, size: 30.0, height: 1.1, direction: forward, start: 6.5, duration: 1.0}
-      - {kind: impulse, size: 5.0, height: head, direction: backward, start: 7.8}
-      - {kind: constant, size: 40.0, height: 0.5, direction: backward, start: 8.0, duration: 0.5}
+      - {kind: impulse, size: 5.0, height: head, direction: forward, start: 0.5}
+      - {kind: constant, size: 20.0, height: 1.1, direction: backward, start: 1.5, duration: 1.5}
+      - {kind: impulse, size: 6.0, height: 1.1, direction: forward, start: 3.8}
+      - {kind: constant, size: 30.0, height: 0.5, direction: forward, start: 4.6, duration: 1.2}
+      - {kind: constant, size: 15.0, height: head, direction: backward, start: 6.5, duration: 1.0}
+      - {kind: impulse, size: 4.0, height: head, direction: backward, start: 8.4}
     recovery: 4.0

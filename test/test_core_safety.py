@@ -330,6 +330,15 @@ def test_stale_joint_states_damping_then_zero_then_recovery(sagittal_model: Robo
     assert controller.tick(10.31).command is None
 
 
+def test_staleness_is_judged_on_the_ros_clock(sagittal_model: RobotModel, table: GainTable) -> None:
+    """A lockstep simulator waiting on a slow loop freezes sim time: long wall gaps are not stale,
+    while the same gap on the ROS clock is."""
+    controller = make(sagittal_model, table, fallback='zero')
+    controller.on_joint_state(1.0, ['ankle', 'hip'], [0.0, 0.0], [0.0, 0.0], now=10.0, clock=1.0)
+    assert controller.tick(15.0, clock=1.0).command is None
+    assert controller.tick(15.0, clock=1.05).command.tolist() == [0.0, 0.0]
+
+
 def test_zero_fallback(sagittal_model: RobotModel, table: GainTable) -> None:
     """fallback 'zero' commands zero torque as soon as the joint states are stale."""
     controller = make(sagittal_model, table, fallback='zero')

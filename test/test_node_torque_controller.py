@@ -49,7 +49,8 @@ LOAD = 0.9
 ZERO = (0.0, 0.0, 0.0, 0.0)
 FAR_FUTURE = 1_000_000  # a desired state stamped here pairs with every joint state at once
 MAIN = {'use_sim_time': 'true', 'joints': '[hip, ankle]', 'stale_periods': '1000', 'damping_periods': '1000'}
-STALE_RUN = {'use_sim_time': 'true', 'joints': '[hip, ankle]', 'stale_periods': '50', 'damping': '200.0',
+# Staleness is judged on the ROS clock: on the wall clock here, as on hardware (no /clock).
+STALE_RUN = {'use_sim_time': 'false', 'joints': '[hip, ankle]', 'stale_periods': '50', 'damping': '200.0',
              'damping_periods': '150'}
 WAIT = 15.0  # generous: a loaded 2-core machine
 

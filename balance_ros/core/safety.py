@@ -34,7 +34,7 @@ fresh foot wrench, a command paired in time, a finite torque):
   received, or old) the foot joints are clipped as if the load were
   ``min(stale_foot_load, last valid load)`` (``foot load stale``).  A wrench with a
   non-finite component is ignored (``foot wrench rejected``).
-* Stale joint states: no valid joint state for ``stale_periods`` control periods of wall
+* Stale joint states: no valid joint state for ``stale_periods`` control periods of ROS-clock
   time (checked at each timer tick, one per control period) → a fallback command every tick
   (``joint states stale``): ``damping`` gives τ = −D v_last while the last valid velocity is
   younger than ``damping_periods`` periods, then zero; ``zero`` gives zero torque.  Fallback
@@ -93,7 +93,7 @@ class ControllerSettings(RobotSettings):
         "gain_tables/sagittal_impulse.json",
         "gain table whose no-push entry (size 0 at the head) is used until the scheduler's gains "
         "and desired state arrive; absolute or relative to the package share directory")
-    stale_periods: int = setting(5, "no valid joint state for this many control periods (wall time) → fallback")
+    stale_periods: int = setting(5, "no valid joint state for this many control periods (ROS clock: sim time under use_sim_time) → fallback")
     schedule_timeout: float = setting(
         0.05, "wall seconds to wait for a desired state stamped >= the joint state's before commanding "
               "with the latest schedule")
@@ -247,7 +247,10 @@ class _Pending:
 class SafeController:
     """The controller's state machine; every method returns what to publish and report.
 
-    Stamps are message stamps in seconds (finite: builtin Time), ``now`` is steady wall time.
+    Stamps are message stamps in seconds (finite: builtin Time), ``now`` is steady wall time
+    (the schedule timeout), ``clock`` the node's ROS clock (staleness): sim time under
+    use_sim_time, so a lockstep simulator that waits for a slow loop never looks stale, while
+    a silent robot (or a realtime simulator) does.  ``clock`` defaults to ``now``.
     """
 
     def __init__(self, settings: ControllerSettings, model: RobotModel, startup: Schedule) -> None:
@@ -264,7 +267,7 @@ class SafeController:
         self._load: float | None = None
         self._wrench_stamp: float | None = None
         self._last_stamp: float | None = None
-        self._last_wall: float | None = None
+        self._last_clock: float | None = None
         self._last_velocity: np.ndarray | None = None
         self._pending: _Pending | None = None
 
@@ -310,7 +313,7 @@ class SafeController:
         return Output(None, (Cleared(WRENCH_REJECTED),))
 
     def on_joint_state(self, stamp: float, names: Sequence[str], positions: Sequence[float],
-                       velocities: Sequence[float], now: float) -> Output:
+                       velocities: Sequence[float], now: float, clock: float | None = None) -> Output:
         """A joint state received at wall time ``now``; commands it unless it must wait for its schedule."""
         try:
             q, v = match_joint_state(names, positions, velocities, self._model.joint_names)
@@ -320,7 +323,7 @@ class SafeController:
         if self._last_stamp is not None and stamp <= self._last_stamp:
             return Output(None, (Problem(OUT_OF_ORDER, f"dropped a joint state stamped {stamp} (last used "
                                          f"{self._last_stamp})", values={"stamp": stamp, "last": self._last_stamp}),))
-        self._last_stamp, self._last_wall, self._last_velocity = stamp, now, v
+        self._last_stamp, self._last_clock, self._last_velocity = stamp, now if clock is None else clock, v
         events: list[Event] = [Cleared(JOINT_REJECTED), Cleared(OUT_OF_ORDER), Cleared(STALE)]
         state = np.concatenate([q, v])
         if self._pending is not None:
@@ -333,7 +336,7 @@ class SafeController:
             events.append(Cleared(SCHEDULE_LATE))
         return self._command(stamp, state, events)
 
-    def tick(self, now: float) -> Output:
+    def tick(self, now: float, clock: float | None = None) -> Output:
         """The control-period timer at wall time ``now``: schedule timeout, stale detection, fallback."""
         settings = self._settings
         if self._pending is not None:
@@ -342,9 +345,9 @@ class SafeController:
             pending, self._pending = self._pending, None
             return self._command(pending.stamp, pending.state,
                                  [self._late(pending.stamp, f"no desired state within {settings.schedule_timeout} s")])
-        if self._last_wall is None:
+        if self._last_clock is None:
             return Output(None)
-        age = now - self._last_wall
+        age = (now if clock is None else clock) - self._last_clock
         if age < settings.stale_periods * settings.control_period:
             return Output(None)
         self._last_stamp = None

@@ -6,7 +6,8 @@ of the ``joints`` parameter.  Validation, lockstep pairing, fallback and the tor
 live in :mod:`balance_ros.core.safety` (its docstring lists the documented behaviours); this
 node converts messages, feeds the core, publishes its commands and reports its problems on
 /diagnostics once per episode.  A steady-clock timer at the control period drives the
-schedule timeout and stale detection, so both work whatever /clock does.
+schedule timeout (wall time) and stale detection (the ROS clock: sim time under
+use_sim_time, so a lockstep simulator waiting on a slow loop is not mistaken for a silent one).
 """
 
 from __future__ import annotations
@@ -54,6 +55,9 @@ class TorqueController(Node):
     def _now(self) -> float:
         return self._steady.now().nanoseconds * 1e-9
 
+    def _ros_time(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
     def _on_wrench(self, msg: WrenchStamped) -> None:
         force, torque = msg.wrench.force, msg.wrench.torque
         self._apply(self._core.on_foot_wrench(
@@ -69,10 +73,10 @@ class TorqueController(Node):
 
     def _on_joint_state(self, msg: JointState) -> None:
         self._apply(self._core.on_joint_state(_seconds(msg.header.stamp), msg.name, msg.position, msg.velocity,
-                                              self._now()))
+                                              self._now(), self._ros_time()))
 
     def _on_tick(self) -> None:
-        self._apply(self._core.tick(self._now()))
+        self._apply(self._core.tick(self._now(), self._ros_time()))
 
     def _apply(self, output: Output) -> None:
         if output.command is not None:

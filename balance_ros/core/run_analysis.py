@@ -1,0 +1,211 @@
+"""Reading a recorded run bag back into arrays and judging it (ROS-free).
+
+Used by the demo's summary and by the loop benchmark: did the robot stay up, how far did it
+move, how much torque did it use, how well did the estimator track the true push, and how
+fast was the control loop.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from balance_ros.core import interfaces
+from balance_ros.core.bag_io import BagReader, deserialize
+from balance_ros.core.errors import BagError
+from balance_ros.core.model import RobotModel
+from balance_ros.core.push import IMPULSE_DURATION
+
+DETECTION_FORCE = 5.0
+"""True push force (N) above which a push counts as started, for the detection delay."""
+SETTLED_AFTER_ONSET = 0.05
+"""Seconds after onset after which a constant push's size and height are compared."""
+
+
+def _stamp(header: object) -> float:
+    return header.stamp.sec + 1e-9 * header.stamp.nanosec
+
+
+def _vector(v: object) -> np.ndarray:
+    return np.array([v.x, v.y, v.z])
+
+
+@dataclass(frozen=True)
+class RunRecord:
+    """The time series of one run, each indexed by its own stamps (sim time, s)."""
+
+    joints: tuple[str, ...]
+    state_time: np.ndarray
+    positions: np.ndarray
+    velocities: np.ndarray
+    efforts: np.ndarray
+    push_time: np.ndarray
+    push_force: np.ndarray
+    push_height: np.ndarray
+    estimate_time: np.ndarray
+    estimate: np.ndarray
+    diagnostics: tuple[tuple[float, str, str, dict[str, str]], ...]
+
+    def estimate_field(self, name: str) -> np.ndarray:
+        """One field of the push estimate over time."""
+        return self.estimate[:, interfaces.ESTIMATE_FIELDS.index(name)]
+
+
+def read_run(bag: str | Path, joints: tuple[str, ...]) -> RunRecord:
+    """Load a run bag's joint states, true pushes, estimates and diagnostics."""
+    reader = BagReader(Path(bag))
+    for topic in (interfaces.JOINT_STATES, interfaces.PUSH_APPLIED):
+        reader.require_topic(topic, interfaces.SUITE_TOPICS[topic])
+    state_t, pos, vel, eff = [], [], [], []
+    push_t, push_f, push_h = [], [], []
+    est_t, est = [], []
+    diags = []
+    wanted = [interfaces.JOINT_STATES, interfaces.PUSH_APPLIED, interfaces.PUSH_ESTIMATE, interfaces.DIAGNOSTICS]
+    for message in reader.messages([t for t in wanted if t in reader.topics]):
+        msg = deserialize(message.data, message.type_name)
+        if message.topic == interfaces.JOINT_STATES:
+            index = {name: i for i, name in enumerate(msg.name)}
+            if any(j not in index for j in joints):
+                raise BagError(f"{bag}: joint state at {_stamp(msg.header):.3f} s lacks joints {joints}")
+            order = [index[j] for j in joints]
+            state_t.append(_stamp(msg.header))
+            pos.append(np.asarray(msg.position)[order])
+            vel.append(np.asarray(msg.velocity)[order])
+            eff.append(np.asarray(msg.effort)[order] if len(msg.effort) else np.full(len(joints), np.nan))
+        elif message.topic == interfaces.PUSH_APPLIED:
+            push = interfaces.PushWrench.from_wrench(_vector(msg.wrench.force), _vector(msg.wrench.torque))
+            push_t.append(_stamp(msg.header))
+            push_f.append(push.force * np.cos(push.direction))
+            push_h.append(push.height)
+        elif message.topic == interfaces.PUSH_ESTIMATE:
+            decoded = interfaces.PushEstimate.from_array(msg.layout.dim[0].label, list(msg.data))
+            est_t.append(decoded.stamp)
+            est.append(decoded.to_array())
+        else:
+            for status in msg.status:
+                diags.append((_stamp(msg.header), status.name, status.message,
+                              {kv.key: kv.value for kv in status.values}))
+    if not state_t:
+        raise BagError(f"{bag}: no joint states recorded")
+    empty = np.zeros((0, len(interfaces.ESTIMATE_FIELDS)))
+    return RunRecord(
+        joints, np.array(state_t), np.array(pos), np.array(vel), np.array(eff),
+        np.array(push_t), np.array(push_f), np.array(push_h),
+        np.array(est_t), np.array(est) if est else empty, tuple(diags),
+    )
+
+
+@dataclass(frozen=True)
+class PushEpisode:
+    """One true push in a run and how the estimator did on it."""
+
+    start: float
+    end: float
+    impulsive: bool
+    true_size: float
+    true_height: float
+    estimated_size: float
+    estimated_height: float
+    detection_delay: float
+
+    @property
+    def size_error(self) -> float:
+        """Relative size error (fraction of the true size)."""
+        return abs(self.estimated_size - self.true_size) / max(abs(self.true_size), 1e-9)
+
+    @property
+    def height_error(self) -> float:
+        """Absolute height error (m)."""
+        return abs(self.estimated_height - self.true_height)
+
+
+def push_episodes(run: RunRecord) -> list[PushEpisode]:
+    """Split the true push into episodes and score the estimate on each.
+
+    Impulses (shorter than 1.5 × the 0.1 s impulse) compare the N·s the estimator reports
+    once the push has ended; constant pushes compare the mean estimated force and height
+    from SETTLED_AFTER_ONSET after onset to the end.  The detection delay is the time from
+    the true onset to the first estimate reporting a push.
+    """
+    active = np.abs(run.push_force) > DETECTION_FORCE
+    episodes = []
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], active.astype(int), [0]])))
+    kind = run.estimate_field("kind") if run.estimate.size else np.zeros(0)
+    for begin, finish in zip(edges[::2], edges[1::2]):
+        start, end = run.push_time[begin], run.push_time[min(finish, len(run.push_time) - 1)]
+        dt = np.diff(run.push_time[begin:finish + 1]).mean() if finish - begin > 1 else 0.0
+        impulsive = end - start <= 1.5 * IMPULSE_DURATION
+        force = run.push_force[begin:finish]
+        height = float(np.median(run.push_height[begin:finish]))
+        detected = np.flatnonzero((run.estimate_time >= start) & (kind > 0))
+        delay = float(run.estimate_time[detected[0]] - start) if detected.size else math.inf
+        if impulsive:
+            true_size = float(np.sum(force) * dt)
+            after = np.flatnonzero((run.estimate_time >= end) & (kind == 1))
+            row = run.estimate[after[min(5, after.size - 1)]] if after.size else None
+            est_size = float(row[interfaces.ESTIMATE_FIELDS.index("size")]) if row is not None else math.nan
+            est_height = float(row[interfaces.ESTIMATE_FIELDS.index("height")]) if row is not None else math.nan
+            true_size = abs(true_size)
+        else:
+            true_size = float(np.mean(np.abs(force)))
+            window = (run.estimate_time >= start + SETTLED_AFTER_ONSET) & (run.estimate_time < end)
+            est_size = float(np.mean(run.estimate_field("force")[window])) if window.any() else math.nan
+            est_height = float(np.mean(run.estimate_field("height")[window])) if window.any() else math.nan
+        episodes.append(PushEpisode(float(start), float(end), impulsive, true_size, height,
+                                    est_size, est_height, delay))
+    return episodes
+
+
+@dataclass(frozen=True)
+class RunSummary:
+    """What a user wants to know about a run."""
+
+    duration: float
+    fell: bool
+    fall_reason: str
+    peak_angles: dict[str, float]
+    peak_torques: dict[str, float]
+    episodes: list[PushEpisode]
+    loop: dict[str, float]
+
+
+def summarize(run: RunRecord, model: RobotModel) -> RunSummary:
+    """Judge a run: a fall is a joint outside its limits, a non-finite state, or the
+    simulator's 'fell:' diagnostic."""
+    order = [model.joint_names.index(j) for j in run.joints]
+    lower, upper = model.position_lower[order], model.position_upper[order]
+    finite = np.all(np.isfinite(run.positions)) and np.all(np.isfinite(run.velocities))
+    outside = (run.positions <= lower) | (run.positions >= upper)
+    reason = ""
+    if not finite:
+        reason = "non-finite joint state"
+    elif outside.any():
+        i, j = np.argwhere(outside)[0]
+        reason = f"joint {run.joints[j]} left its limits at t={run.state_time[i]:.2f} s"
+    for stamp, _, message, _ in run.diagnostics:
+        if message.startswith("fell:") and not reason:
+            reason = f"{message} (t={stamp:.2f} s)"
+    loop: dict[str, float] = {}
+    for _, name, _, values in run.diagnostics:
+        if name == "simulator/loop" and values:
+            loop = {k: float(v) for k, v in values.items() if _is_number(v)}
+    return RunSummary(
+        duration=float(run.state_time[-1] - run.state_time[0]),
+        fell=bool(reason),
+        fall_reason=reason,
+        peak_angles={j: float(np.max(np.abs(run.positions[:, k]))) for k, j in enumerate(run.joints)},
+        peak_torques={j: float(np.nanmax(np.abs(run.efforts[:, k]))) for k, j in enumerate(run.joints)},
+        episodes=push_episodes(run),
+        loop=loop,
+    )
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
