@@ -14,15 +14,21 @@ rollout:
   state_weight: [1.0, 1.0, 1.0, 1.0]
   torque_weight: [0.02, 0.02]
   limit_penalty: 1.0e4      # x T x (rad beyond a joint limit)^2
-  foot_penalty: 1.0e2       # x dt x (N or Nm beyond a physical-foot bound)^2
+  foot_penalty: 1.0         # x dt x (N or Nm beyond a physical-foot bound)^2
   friction_coefficient: 1.0
   cop_margin: 0.95          # ankle clip = 50 Nm x measured load x this margin
 
 optimizer:
   gain_bound_factor: 10.0   # |K| <= 10 x the upright LQR's largest gain of its torque row and block
-  smoothness_weight: 1.0e-2 # pull towards the previous size's optimum (scaled gains)
-  max_iterations: 120
+  smoothness_weight: 1.0e-4 # pull towards the previous size's optimum (scaled gains)
+  max_iterations: 25        # SLSQP iterations per trust-region burst
   tolerance: 1.0e-9
+  trust_radius: 0.2         # initial half-width of the trust box (scaled gains, bound = 1)
+  trust_rounds: 10
+  trust_growth: 1.5
+  trust_shrink: 0.4
+  min_trust_radius: 0.005
+  stall_tolerance: 1.0e-6
   constant_initial_states: 5
   seed_torque_scales: [[1.0, 0.1]]  # extra LQR seed with a cheaper hip: the hip-strategy basin
 
@@ -34,7 +40,7 @@ tables:
     directions: [0.0, 3.141592653589793]
   - kind: constant
     output: ../gain_tables/sagittal_constant.json
-    sizes: [0, 2.5, 5, 10, 15, 20, 25, 30, 35, 40, 45, 50, 55, 60, 65, 70]
+    sizes: [0, 2.5, 5, 10, 15, 20, 25, 30, 32.5, 35, 37.5, 40, 42.5, 45, 47.5, 50, 52.5, 55, 57.5, 60, 62.5, 65, 70]
     heights: [0.5, 1.1, head]
     directions: [0.0, 3.141592653589793]
 

@@ -4,9 +4,15 @@ For one push, the 2n² … n·2n gains of τ = clip(−K(x − x_d)) minimise th
 over the rollouts of that push (one from upright rest for an impulse; five from postures
 spread between upright and the equilibrium for a constant push), plus penalties for leaving
 the joint limits and for overloading the foot.  SciPy's SLSQP runs on gains scaled by their
-bounds with the exact gradient of the compiled rollout.  Each push size is seeded with the
-previous size's optimum and pulled towards it by a small smoothness term, so a table's gains
-are smooth curves in push size instead of a scatter of nearly-equal local minima.
+bounds with the exact gradient of the compiled rollout, safeguarded by a box trust region
+(:func:`optimize_entry`): a step is kept only if it does not rank worse (recovery first,
+then cost), so an optimum that recovers is never traded for a lower-cost fall.  Plain
+SLSQP lost the recovering basin at constant head pushes above ~35 N (its long first steps
+land on falls whose chaotic post-fall cost sends it elsewhere); the trust region keeps the
+continuation on the basin up to ~48 N.  The foot penalty weight is kept small (config): after
+a fall its terms reach ~1e6 and swamped the cost, stopping continuation at 35 N.  Each push size is seeded with the previous size's
+optimum and pulled towards it by a small smoothness term, so a table's gains are smooth
+curves in push size instead of a scatter of nearly-equal local minima.
 """
 
 from __future__ import annotations
@@ -32,8 +38,14 @@ class OptimizerSettings:
 
     gain_bound_factor: float = 10.0
     smoothness_weight: float = 1.0e-3
-    max_iterations: int = 200
+    max_iterations: int = 25
     tolerance: float = 1.0e-9
+    trust_radius: float = 0.2
+    trust_rounds: int = 10
+    trust_growth: float = 1.5
+    trust_shrink: float = 0.4
+    min_trust_radius: float = 0.005
+    stall_tolerance: float = 1.0e-6
     constant_initial_states: int = 5
     seed_torque_scales: tuple[tuple[float, ...], ...] = ()
 
@@ -106,7 +118,17 @@ def optimize_entry(
     factory: RolloutFactory, problem: Problem, seed: np.ndarray, bounds: np.ndarray,
     settings: OptimizerSettings,
 ) -> EntryResult:
-    """SLSQP on K/bounds from ``seed``, regularised towards it."""
+    """Safeguarded SLSQP on K/bounds from ``seed``, regularised towards it.
+
+    Plain SLSQP on this objective often jumps out of the set of recovering gains: the torque
+    clip and falls make the cost non-smooth, and one long quasi-Newton step lands where the
+    robot falls and the post-fall cost (huge, chaotic) sends the search elsewhere.  So SLSQP
+    runs in short bursts inside a box trust region of half-width ``trust_radius`` (scaled
+    gains) around the incumbent; a burst's result is accepted only if it ranks better
+    (recovers by the paper's criterion, then the physical foot's, then a lower objective),
+    growing the region, else the region shrinks.  Once the incumbent recovers it can only
+    be replaced by recovering gains.
+    """
     objective = factory.objective(problem.point.joint_id, problem.starts.shape[1])
     args = (problem.desired, problem.starts, problem.profile, problem.point.local_point)
     theta_seed = np.clip(seed / bounds, -1.0, 1.0).ravel()
@@ -122,13 +144,32 @@ def optimize_entry(
             (grad * bounds).ravel() / scale + 2.0 * weight * delta,
         )
 
-    result = scipy.optimize.minimize(
-        fun, theta_seed, jac=True, method="SLSQP", bounds=[(-1.0, 1.0)] * theta_seed.size,
-        options={"maxiter": settings.max_iterations, "ftol": settings.tolerance},
-    )
-    gains = result.x.reshape(bounds.shape) * bounds
-    cost, verdict = evaluate(factory, problem, gains)
-    return EntryResult(gains, cost, bool(result.success), int(result.nit), verdict, str(result.message))
+    def rank(theta: np.ndarray) -> tuple[tuple[bool, bool, float], float, Verdict]:
+        cost, verdict = evaluate(factory, problem, theta.reshape(bounds.shape) * bounds)
+        return (verdict.paper, verdict.physical, -fun(theta)[0]), cost, verdict
+
+    theta, (key, cost, verdict) = theta_seed, rank(theta_seed)
+    radius, iterations, converged, message = settings.trust_radius, 0, False, "trust region shrank"
+    for _ in range(settings.trust_rounds):
+        box = list(zip(np.maximum(-1.0, theta - radius), np.minimum(1.0, theta + radius)))
+        result = scipy.optimize.minimize(
+            fun, theta, jac=True, method="SLSQP", bounds=box,
+            options={"maxiter": settings.max_iterations, "ftol": settings.tolerance},
+        )
+        iterations += int(result.nit)
+        candidate = rank(result.x)
+        if candidate[0] > key:
+            gain = candidate[0][2] - key[2]
+            theta, (key, cost, verdict) = result.x, candidate
+            converged, message = bool(result.success), str(result.message)
+            if result.success and gain < settings.stall_tolerance:
+                break
+            radius = min(settings.trust_growth * radius, 1.0)
+        else:
+            radius *= settings.trust_shrink
+            if radius < settings.min_trust_radius:
+                break
+    return EntryResult(theta.reshape(bounds.shape) * bounds, cost, converged, iterations, verdict, message)
 
 
 def _rank(result: EntryResult) -> tuple[bool, bool, float]:
