@@ -18,6 +18,7 @@ simulator:
     lockstep_timeout: 1.0  # wall seconds to wait for a command before applying the last one ('controller late')
     # initial_positions: []  (unset) rest posture at start and on reset (rad), one per joint in `joints` order; empty: upright
     duration: 0.0  # stop after this much sim time (s) and exit; 0: run until stopped
+    min_subscribers: 1  # lockstep starts once /joint_states has this many matched subscribers (and the commands a publisher): 3 for estimator, controller and recorder, so none of them misses the start
     latency_window: 1000  # periods in the rolling latency and real-time-factor statistics
 
 push_estimator:
@@ -32,7 +33,8 @@ gain_scheduler:
   ros__parameters:
     impulse_table: gain_tables/sagittal_impulse.json  # gain table of impulsive pushes, absolute or relative to the package share directory
     constant_table: gain_tables/sagittal_constant.json  # gain table of constant pushes, absolute or relative to the package share directory
-    impulse_hold: 3.0  # after an impulse ends, keep its gains this long (s): the paper's 'last detected push'
+    impulse_hold: 10.0  # after an impulse ends, keep its gains this long (s): the paper's 'last detected push'; long enough for the slowest recovery in the tables (switching to the no-push gains mid-recovery can topple a robot that the impulse gains would have brought back)
+    running_table: impulse  # table while a push runs and is not yet classified: 'impulse' (the impulse table at the force's 0.1 s impulse; the constant table is optimised to start from there) or 'constant' (the constant table at the current force: better for constant pushes, ruinous for impulses)
     rest_height: 1.4918  # height (m) whose size-0 impulse gains are used when no push is known (default: the sagittal head, as the torque controller's startup gains)
 
 torque_controller:

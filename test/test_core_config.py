@@ -13,30 +13,34 @@ from balance_ros.core.push import PushKind
 
 
 def test_shipped_config_loads(optimize_config_path: Path, repo_root: Path, sagittal_urdf: Path) -> None:
-    """config/optimize_sagittal.yaml loads with the values written in it."""
+    """config/optimize_sagittal.yaml loads with the values written in it (read here with plain YAML)."""
+    raw = yaml.safe_load(optimize_config_path.read_text())
     config = load_optimize_config(optimize_config_path)
     assert config.path == optimize_config_path
     assert config.urdf == sagittal_urdf.resolve()
-    assert config.push_frame == 'head'
-    assert config.workers == 2
+    assert config.push_frame == raw['model']['push_frame'] == 'head'
+    assert config.workers == raw['workers']
+    for section, settings in (('rollout', config.rollout), ('optimizer', config.optimizer)):
+        for name, value in raw[section].items():
+            loaded = getattr(settings, name)
+            if isinstance(value, list):
+                assert loaded == tuple(tuple(float(x) for x in v) if isinstance(v, list) else float(v)
+                                       for v in value), name
+            else:
+                assert loaded == pytest.approx(float(value)), name
+    assert isinstance(config.optimizer.max_iterations, int)
     rollout = config.rollout
-    assert (rollout.control_period, rollout.physics_dt, rollout.horizon) == (0.01, 0.001, 4.0)
-    assert rollout.substeps == 10 and rollout.periods == 400
-    assert rollout.state_weight == (1.0, 1.0, 1.0, 1.0)
-    assert rollout.torque_weight == (0.02, 0.02)
-    assert (rollout.limit_penalty, rollout.foot_penalty, rollout.cop_margin) == (1.0e4, 1.0e2, 0.95)
-    optimizer = config.optimizer
-    assert optimizer.gain_bound_factor == 10.0 and optimizer.max_iterations == 120
-    assert isinstance(optimizer.max_iterations, int)
-    assert optimizer.seed_torque_scales == ((1.0, 0.1),)
-    impulse, constant = config.table(PushKind.IMPULSE), config.table(PushKind.CONSTANT)
-    assert impulse.output == (repo_root / 'gain_tables' / 'sagittal_impulse.json').resolve()
-    assert constant.output == (repo_root / 'gain_tables' / 'sagittal_constant.json').resolve()
-    assert impulse.sizes[:4] == (0.0, 0.5, 1.0, 2.0) and impulse.sizes[-1] == 16.0 and len(impulse.sizes) == 18
-    assert constant.sizes[-1] == 70.0 and len(constant.sizes) == 16
-    for spec in (impulse, constant):
+    assert rollout.substeps == round(rollout.control_period / rollout.physics_dt)
+    assert rollout.periods == round(rollout.horizon / rollout.control_period)
+    for spec, raw_table in zip(config.tables, raw['tables']):
+        assert spec.kind.value == raw_table['kind']
+        assert spec.output == (optimize_config_path.parent / raw_table['output']).resolve()
+        assert spec.sizes == tuple(float(v) for v in raw_table['sizes'])
         assert spec.heights == pytest.approx((0.5, 1.1, 1.4918))   # 'head' is the head height
         assert spec.directions == pytest.approx((0.0, math.pi))
+    assert {spec.output for spec in config.tables} == {
+        (repo_root / 'gain_tables' / 'sagittal_impulse.json').resolve(),
+        (repo_root / 'gain_tables' / 'sagittal_constant.json').resolve()}
     assert config.load_model().joint_names == ('ankle', 'hip')
 
 

@@ -24,6 +24,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from balance_ros.core.closed_loop import run_closed_loop
 from balance_ros.core.config import load_optimize_config
 from balance_ros.core.equilibrium import equilibrium
 from balance_ros.core.errors import EquilibriumError, TableError
@@ -31,7 +32,9 @@ from balance_ros.core.evaluation import judge
 from balance_ros.core.gain_table import GainTable, load_table
 from balance_ros.core.lqr import lqr_gains
 from balance_ros.core.model import RobotModel
+from balance_ros.core.interfaces import PushWrench
 from balance_ros.core.push import Push, PushKind, force_profile
+from balance_ros.core.recording import PushRequest
 from balance_ros.core.rollout import RolloutFactory, Trajectory
 
 SETTLE_HORIZON = 6.0
@@ -44,6 +47,10 @@ CASES: dict[str, tuple[PushKind, float]] = {
 }
 """Benchmark cases: push kind and direction (0 forward, π backward), all at the head."""
 CONTROLLERS = ("lqr_upright", "lqr_equilibrium", "scheduled")
+SUITE = "suite"
+"""The node suite's chain with the push estimator in the loop (core.closed_loop), reported beside
+the three controllers: "scheduled" knows the push from its first instant, the suite must
+detect and classify it first."""
 CRITERIA = ("paper", "physical")
 RESOLUTION = {PushKind.IMPULSE: 0.1, PushKind.CONSTANT: 0.5}
 """Bisection resolution: N·s for impulses, N for constant pushes."""
@@ -138,17 +145,22 @@ def largest_recovered(
     above the first failure may recover too; it is not counted.  Returns 0 when the
     smallest push fails and the largest grid size when nothing up to ``upper`` fails.
     """
+    return largest_passing(
+        lambda size: recovers(factory, controller, Push(kind, size, height, direction), criterion),
+        resolution, upper,
+    )
+
+
+def largest_passing(ok: Callable[[float], bool], resolution: float, upper: float) -> float:
+    """Coarse upward scan, then bisection, of a size predicate (see :func:`largest_recovered`)."""
     def size(units: int) -> float:
         return round(units * resolution, 9)
-
-    def ok(units: int) -> bool:
-        return recovers(factory, controller, Push(kind, size(units), height, direction), criterion)
 
     top = int(math.floor(upper / resolution + 1e-9))
     grid = sorted({1, *range(COARSE_STEPS, top + 1, COARSE_STEPS), top})
     success = 0
     for units in grid:
-        if not ok(units):
+        if not ok(size(units)):
             failure = units
             break
         success = units
@@ -156,11 +168,23 @@ def largest_recovered(
         return size(success)
     while failure - success > 1:
         middle = (success + failure) // 2
-        if ok(middle):
+        if ok(size(middle)):
             success = middle
         else:
             failure = middle
     return size(success)
+
+
+def suite_recovers(bench: Bench, push: Push, criterion: str) -> bool:
+    """Whether the node suite's chain (estimator, scheduler, controller; core.closed_loop)
+    recovers from the push, started 1 s into the run and followed for SETTLE_HORIZON s."""
+    start = 1.0
+    requests = [PushRequest.of(int(start * 1e9), PushWrench(push.force, push.height, push.direction))]
+    if math.isfinite(push.length):
+        requests.append(PushRequest.of(int(round((start + push.length) * 1e9)), PushWrench(0.0, 0.0, 0.0)))
+    run = run_closed_loop(bench.factory.model, bench.tables[PushKind.IMPULSE], bench.tables[PushKind.CONSTANT],
+                          tuple(requests), start + SETTLE_HORIZON, bench.factory.settings.cop_margin)
+    return run.recovered if criterion == "paper" else run.recovered and run.foot_ok
 
 
 @dataclass(frozen=True, eq=False)
@@ -190,8 +214,16 @@ def load_bench(config_path: str | Path) -> Bench:
 
 
 def case_limits(bench: Bench, case: str, controller: str) -> dict[str, float]:
-    """Largest recovered head push of one case by one controller, by each criterion."""
+    """Largest recovered head push of one case by one controller (or SUITE), by each criterion."""
     kind, direction = CASES[case]
+    if controller == SUITE:
+        return {
+            criterion: largest_passing(
+                lambda size: suite_recovers(bench, Push(kind, size, bench.head, direction), criterion),
+                RESOLUTION[kind], UPPER[kind],
+            )
+            for criterion in CRITERIA
+        }
     return {
         criterion: largest_recovered(
             bench.factory, bench.controllers[controller], kind, bench.head, direction, criterion,
@@ -231,7 +263,7 @@ def run_benchmark(
     result: dict[str, Any] = {}
     for case in cases:
         result[case] = {}
-        for controller in CONTROLLERS:
+        for controller in (*CONTROLLERS, SUITE):
             result[case][controller] = case_limits(bench, case, controller)
             progress()
     result["table_build_seconds"] = table_build_seconds(bench.tables.values())

@@ -48,6 +48,7 @@ class OptimizerSettings:
     stall_tolerance: float = 1.0e-6
     constant_initial_states: int = 5
     seed_torque_scales: tuple[tuple[float, ...], ...] = ()
+    onset_prefix: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -88,8 +89,15 @@ def gain_bounds(lqr: np.ndarray, factor: float) -> np.ndarray:
 
 def make_problem(
     factory: RolloutFactory, push: Push, desired: np.ndarray, n_constant_starts: int,
+    onset: tuple[np.ndarray, float] | None = None,
 ) -> Problem:
-    """The rollouts that define a push's cost (paper II-C)."""
+    """The rollouts that define a push's cost (paper II-C).
+
+    ``onset`` = (K, seconds): for a constant push, the upright start is replaced by the state
+    the robot reaches when the push has acted that long under τ = −K x (upright target).  That
+    is what happens in the node suite: until the push has lasted longer than an impulse, the
+    scheduler cannot know it is constant and schedules the impulse table's gains.
+    """
     model, st = factory.model, factory.settings
     point = model.push_point(push.height)
     profile = force_profile([push], st.control_period, st.periods)
@@ -99,6 +107,9 @@ def make_problem(
         fractions = np.linspace(0.0, 1.0, n_constant_starts, endpoint=False)
         starts = np.outer(desired, fractions)
         starts[model.nq:] = 0.0
+        if onset is not None and onset[1] > 0:
+            before = factory.simulate(onset[0], np.zeros(model.nx), np.zeros(model.nx), profile, point)
+            starts[:, 0] = before.states[:, int(round(onset[1] / st.control_period))]
     return Problem(push, point, np.asarray(desired, dtype=float), starts, profile)
 
 
@@ -190,8 +201,12 @@ def lqr_seeds(factory: RolloutFactory, desired: np.ndarray, force: np.ndarray, p
 def optimize_series(
     factory: RolloutFactory, kind: PushKind, sizes: list[float], height: float, direction: float,
     bounds: np.ndarray, settings: OptimizerSettings, progress: Callable[[], None] = lambda: None,
+    onset_gains: Callable[[Push], np.ndarray] | None = None,
 ) -> list[TableEntry]:
     """Optimise one table row (fixed height and direction) over increasing push sizes.
+
+    For constant pushes, ``onset_gains`` gives the gains the scheduler uses while the push is
+    still unclassified (``settings.onset_prefix`` seconds; see :func:`make_problem`).
 
     Each size starts from the previous size's optimum; where that does not recover, the LQR
     seeds at the push's equilibrium are tried too and the best recovering result is kept.
@@ -216,7 +231,10 @@ def optimize_series(
         else:
             desired = np.zeros(model.nx)
             force = np.zeros(3)
-        problem = make_problem(factory, push, desired, settings.constant_initial_states)
+        onset = None
+        if kind is PushKind.CONSTANT and onset_gains is not None:
+            onset = (onset_gains(push), settings.onset_prefix)
+        problem = make_problem(factory, push, desired, settings.constant_initial_states, onset)
         seeds = lqr_seeds(factory, desired, force, point, settings)
         best = optimize_entry(factory, problem, seeds[0] if previous is None else previous, bounds, settings)
         if not best.verdict.physical and failures < 2:

@@ -122,6 +122,21 @@ class PushEpisode:
         return abs(self.estimated_height - self.true_height)
 
 
+def _episode_bounds(run: RunRecord, active: np.ndarray) -> list[tuple[int, int]]:
+    """[begin, finish) sample ranges of constant true push; a push that replaces another at
+    once (a new force or height without a zero in between) starts a new episode."""
+    changed = np.concatenate([[False], (np.abs(np.diff(run.push_force)) > 1e-6)
+                              | (np.abs(np.diff(run.push_height)) > 1e-6)])
+    starts = np.flatnonzero(active & (changed | ~np.concatenate([[False], active[:-1]])))
+    bounds = []
+    for begin in starts:
+        finish = begin + 1
+        while finish < active.size and active[finish] and not changed[finish]:
+            finish += 1
+        bounds.append((int(begin), int(finish)))
+    return bounds
+
+
 def push_episodes(run: RunRecord) -> list[PushEpisode]:
     """Split the true push into episodes and score the estimate on each.
 
@@ -132,12 +147,11 @@ def push_episodes(run: RunRecord) -> list[PushEpisode]:
     """
     active = np.abs(run.push_force) > DETECTION_FORCE
     episodes = []
-    edges = np.flatnonzero(np.diff(np.concatenate([[0], active.astype(int), [0]])))
     kind = run.estimate_field("kind") if run.estimate.size else np.zeros(0)
-    for begin, finish in zip(edges[::2], edges[1::2]):
+    for begin, finish in _episode_bounds(run, active):
         start, end = run.push_time[begin], run.push_time[min(finish, len(run.push_time) - 1)]
         dt = np.diff(run.push_time[begin:finish + 1]).mean() if finish - begin > 1 else 0.0
-        impulsive = end - start <= 1.5 * IMPULSE_DURATION
+        impulsive = bool(end - start <= 1.5 * IMPULSE_DURATION)
         force = run.push_force[begin:finish]
         height = float(np.median(run.push_height[begin:finish]))
         detected = np.flatnonzero((run.estimate_time >= start) & (kind > 0))

@@ -33,7 +33,13 @@ class SchedulerSettings(RobotSettings):
     constant_table: str = setting("gain_tables/sagittal_constant.json",
                                   "gain table of constant pushes, absolute or relative to the package share directory")
     impulse_hold: float = setting(
-        3.0, "after an impulse ends, keep its gains this long (s): the paper's 'last detected push'")
+        10.0, "after an impulse ends, keep its gains this long (s): the paper's 'last detected push'; long "
+              "enough for the slowest recovery in the tables (switching to the no-push gains mid-recovery "
+              "can topple a robot that the impulse gains would have brought back)")
+    running_table: str = setting(
+        "impulse", "table while a push runs and is not yet classified: 'impulse' (the impulse table at the "
+                   "force's 0.1 s impulse; the constant table is optimised to start from there) or 'constant' "
+                   "(the constant table at the current force: better for constant pushes, ruinous for impulses)")
     rest_height: float = setting(
         1.4918, "height (m) whose size-0 impulse gains are used when no push is known (default: the sagittal "
                 "head, as the torque controller's startup gains)")
@@ -42,6 +48,8 @@ class SchedulerSettings(RobotSettings):
         super().__post_init__()
         require(math.isfinite(self.impulse_hold) and self.impulse_hold >= 0, "impulse_hold", self.impulse_hold,
                 "must be a finite number >= 0")
+        require(self.running_table in ("constant", "impulse"), "running_table", self.running_table,
+                "must be 'constant' or 'impulse'")
         require(math.isfinite(self.rest_height) and self.rest_height >= 0, "rest_height", self.rest_height,
                 "must be a finite number >= 0")
 
@@ -126,6 +134,9 @@ class GainScheduler:
             return self._at(PushKind.CONSTANT, estimate, "constant push")
         if estimate.force > 0:
             self._ended = None
+            if self.settings.running_table == "constant":
+                return self._lookup(PushKind.CONSTANT, estimate.force, estimate.height, estimate.direction,
+                                    "push running (not yet classified): constant table at its force")
             return self._at(PushKind.IMPULSE, estimate, "impulse running")
         onset = estimate.stamp - estimate.elapsed
         if self._ended is None or abs(self._ended[0] - onset) > 1e-6 or estimate.stamp < self._ended[1]:

@@ -55,6 +55,9 @@ class SimulatorSettings(RobotSettings):
         (), "rest posture at start and on reset (rad), one per joint in `joints` order; empty: upright",
     )
     duration: float = setting(0.0, "stop after this much sim time (s) and exit; 0: run until stopped")
+    min_subscribers: int = setting(
+        1, "lockstep starts once /joint_states has this many matched subscribers (and the commands a "
+           "publisher): 3 for estimator, controller and recorder, so none of them misses the start")
     latency_window: int = setting(1000, "periods in the rolling latency and real-time-factor statistics")
 
     def __post_init__(self) -> None:
@@ -73,6 +76,8 @@ class SimulatorSettings(RobotSettings):
                 "duration", self.duration, "must be a finite number >= 0")
         require(isinstance(self.latency_window, int) and not isinstance(self.latency_window, bool)
                 and self.latency_window >= 1, "latency_window", self.latency_window, "must be an integer >= 1")
+        require(isinstance(self.min_subscribers, int) and not isinstance(self.min_subscribers, bool)
+                and self.min_subscribers >= 1, "min_subscribers", self.min_subscribers, "must be an integer >= 1")
 
     @property
     def substeps(self) -> int:

@@ -249,10 +249,11 @@ class SimulatorNode(Node):
 
     def _wait_for_controller(self) -> None:
         self._status = "waiting for a controller"
-        self.get_logger().info(f"waiting for a subscriber of {interfaces.JOINT_STATES} and a publisher of "
-                               f"{interfaces.EFFORT_COMMANDS}")
+        wanted = self.settings.min_subscribers
+        self.get_logger().info(f"waiting for {wanted} subscriber(s) of {interfaces.JOINT_STATES} and a publisher "
+                               f"of {interfaces.EFFORT_COMMANDS}")
         while not self._stop.wait(DISCOVERY_POLL):
-            if self._joint_pub.get_subscription_count() and self._command_sub.get_publisher_count():
+            if self._joint_pub.get_subscription_count() >= wanted and self._command_sub.get_publisher_count():
                 return
 
     def _lockstep(self) -> None:

@@ -26,7 +26,7 @@ from balance_ros.core.model import load_model
 from balance_ros.core.run_analysis import RunRecord, RunSummary, read_run, summarize
 
 REPO = Path(__file__).resolve().parents[2]
-NODES = ("recorder", "push_estimator", "gain_scheduler", "torque_controller", "simulator")
+SCHEDULING_NODES = ("push_estimator", "gain_scheduler")
 
 
 @dataclass
@@ -35,16 +35,19 @@ class Suite:
 
     env: dict[str, str]
     log_dir: Path
+    common: dict[str, object] = field(default_factory=dict)
     processes: dict[str, subprocess.Popen] = field(default_factory=dict)
 
     def start(self, name: str, **overrides: object) -> subprocess.Popen:
-        """Start ``balance_ros.nodes.<name>`` with config/sagittal.yaml plus per-run overrides.
+        """Start ``balance_ros.nodes.<name>`` with config/sagittal.yaml plus the run's common
+        and per-node overrides.
 
         Overrides go in a second parameter file under the node's own name: node-specific
         entries of the first file would otherwise win over ``-p`` (which applies to all nodes).
         """
         args = [sys.executable, "-m", f"balance_ros.nodes.{name}", "--ros-args",
                 "--params-file", str(REPO / "config" / "sagittal.yaml")]
+        overrides = {**self.common, **overrides}
         if overrides:
             path = self.log_dir / f"{name}.params.yaml"
             path.write_text(yaml.safe_dump({name: {"ros__parameters": overrides}}))
@@ -75,7 +78,8 @@ class Suite:
 
 
 def _private_domain() -> str:
-    return str(1 + (os.getpid() * 7 + int(time.time())) % 101)
+    """A ROS domain of this process's own (1..101, valid with localhost discovery)."""
+    return str(1 + os.getpid() % 101)
 
 
 def wait_for_subscribers(expected: dict[str, int], timeout: float, suite: Suite) -> None:
@@ -98,23 +102,33 @@ def wait_for_subscribers(expected: dict[str, int], timeout: float, suite: Suite)
         rclpy.try_shutdown()
 
 
-def run_scenario(bag: Path, output: Path, tail: float, timeout: float) -> tuple[RunRecord, RunSummary, list[str]]:
-    """Run the suite on a push bag; returns the recorded run, its summary and problems."""
+def run_scenario(
+    bag: Path, output: Path, tail: float, timeout: float,
+    common: dict[str, object] | None = None, scheduled: bool = True,
+) -> tuple[RunRecord, RunSummary, list[str]]:
+    """Run the suite on a push bag; returns the recorded run, its summary and problems.
+
+    ``common`` overrides parameters of every node (e.g. control_period); without
+    ``scheduled`` the estimator and scheduler are left out and the controller keeps its
+    startup gains (to time the controller alone).
+    """
     output.mkdir(parents=True, exist_ok=True)
     os.environ.update(ROS_DOMAIN_ID=_private_domain(), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     env = dict(os.environ)
-    suite = Suite(env, output)
+    suite = Suite(env, output, dict(common or {}))
     run_bag = output / "run_bag"
     problems: list[str] = []
-    print(f"ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']} (localhost only); node logs in {output}/")
+    print(f"ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']} (localhost only); node logs in {output}/", file=sys.stderr)
     try:
         suite.start("recorder", output=str(run_bag), overwrite=True)
-        for name in NODES[1:-1]:
+        for name in (*SCHEDULING_NODES, "torque_controller") if scheduled else ("torque_controller",):
             suite.start(name)
-        # recorder, estimator and controller on the joint states; the recorder on everything
-        wait_for_subscribers({interfaces.JOINT_STATES: 3, interfaces.PUSH_ESTIMATE: 2,
-                              interfaces.EFFORT_COMMANDS: 1}, 60.0, suite)
-        suite.start("simulator", mode="lockstep")
+        # the recorder subscribes everything; estimator and controller take the joint states
+        expected = {interfaces.JOINT_STATES: 3 if scheduled else 2, interfaces.EFFORT_COMMANDS: 1}
+        if scheduled:
+            expected[interfaces.PUSH_ESTIMATE] = 2
+        wait_for_subscribers(expected, 60.0, suite)
+        suite.start("simulator", mode="lockstep", min_subscribers=expected[interfaces.JOINT_STATES])
         player = suite.start("push_player", bag=str(bag), tail=float(tail), exit_when_done=True)
         deadline = time.monotonic() + timeout
         while player.poll() is None and time.monotonic() < deadline and not suite.failed():
@@ -170,6 +184,8 @@ def plot_run(run: RunRecord, path: Path) -> None:
     if run.estimate.size:
         signed = run.estimate_field("force") * np.cos(run.estimate_field("direction"))
         axes[2].plot(run.estimate_time, signed, "r--", label="estimated push force (x)")
+    peak = max(float(np.max(np.abs(run.push_force), initial=0.0)), 10.0)
+    axes[2].set_ylim(-1.5 * peak, 1.5 * peak)  # estimates after a fall are off the chart
     axes[2].set_ylabel("push force (N)")
     axes[2].set_xlabel("sim time (s)")
     for ax in axes:

@@ -25,11 +25,11 @@ from tqdm import tqdm
 
 from balance_ros.core.config import OptimizeConfig, TableSpec, load_optimize_config
 from balance_ros.core.errors import BalanceError
-from balance_ros.core.gain_table import GainTable, TableEntry
+from balance_ros.core.gain_table import GainTable, TableEntry, load_table
 from balance_ros.core.lqr import lqr_gains
 from balance_ros.core.model import file_checksum
 from balance_ros.core.optimize import gain_bounds, optimize_series
-from balance_ros.core.push import PushKind
+from balance_ros.core.push import IMPULSE_DURATION, Push, PushKind
 from balance_ros.core.rollout import RolloutFactory
 
 BOUND_REASON = (
@@ -50,19 +50,33 @@ def _setup(config_path: str) -> tuple[OptimizeConfig, RolloutFactory, np.ndarray
     return config, factory, lqr, gain_bounds(lqr, config.optimizer.gain_bound_factor)
 
 
-def _row(config_path: str, kind: str, height: float, direction: float, ticks: object) -> list[TableEntry]:
+def _row(config_path: str, kind: str, height: float, direction: float, ticks: object,
+         impulse_table: str | None) -> list[TableEntry]:
     config, factory, _, bounds = _setup(config_path)
     push_kind = PushKind(kind)
     spec = config.table(push_kind)
+    onset_gains = None
+    if impulse_table is not None:
+        table = load_table(impulse_table, factory.model)
+
+        def onset_gains(push: Push) -> np.ndarray:
+            """The scheduler's running-push gains: the impulse table at the force's 0.1 s impulse."""
+            return table.lookup(push.force * IMPULSE_DURATION, push.height, push.direction).gains
+
     return optimize_series(
         factory, push_kind, list(spec.sizes), height, direction, bounds, config.optimizer,
-        progress=lambda: ticks.put(1),
+        progress=lambda: ticks.put(1), onset_gains=onset_gains,
     )
 
 
-def build_tables(config: OptimizeConfig, kinds: list[PushKind], workers: int) -> dict[PushKind, GainTable]:
-    """Optimise every row of the requested tables; returns them (not yet saved)."""
-    specs = [config.table(kind) for kind in kinds]
+def build_table(config: OptimizeConfig, kind: PushKind, workers: int, impulse_table: Path | None) -> GainTable:
+    """Optimise every row of one table (not yet saved).
+
+    A constant table is optimised after the impulse table it starts from
+    (``impulse_table``: see ``OptimizerSettings.onset_prefix``).
+    """
+    specs = [config.table(kind)]
+    onset = str(impulse_table) if kind is PushKind.CONSTANT and config.optimizer.onset_prefix > 0 else None
     rows = [(spec, h, d) for spec in specs for h in spec.heights for d in spec.directions]
     total = sum(len(spec.sizes) for spec, _, _ in rows)
     results: dict[tuple[PushKind, float, float], list[TableEntry]] = {}
@@ -71,7 +85,7 @@ def build_tables(config: OptimizeConfig, kinds: list[PushKind], workers: int) ->
     with context.Manager() as manager, ProcessPoolExecutor(workers, mp_context=context) as pool:
         ticks = manager.Queue()
         futures = {
-            pool.submit(_row, str(config.path), spec.kind.value, h, d, ticks): (spec.kind, h, d)
+            pool.submit(_row, str(config.path), spec.kind.value, h, d, ticks, onset): (spec.kind, h, d)
             for spec, h, d in rows
         }
         with tqdm(total=total, unit="entry", desc="optimising gains", file=sys.stderr) as bar:
@@ -89,12 +103,12 @@ def build_tables(config: OptimizeConfig, kinds: list[PushKind], workers: int) ->
                 ticks.get()
                 bar.update()
     seconds = time.perf_counter() - started
-    return {spec.kind: _assemble(config, spec, results, seconds) for spec in specs}
+    return _assemble(config, specs[0], results, seconds, onset)
 
 
 def _assemble(
     config: OptimizeConfig, spec: TableSpec, results: dict[tuple[PushKind, float, float], list[TableEntry]],
-    seconds: float,
+    seconds: float, onset_table: str | None,
 ) -> GainTable:
     _, factory, lqr, bounds = _setup(str(config.path))
     model = factory.model
@@ -109,8 +123,10 @@ def _assemble(
         "versions": {"casadi": casadi.__version__, "pinocchio": pinocchio.__version__, "scipy": scipy.__version__},
         "rollout": dataclasses.asdict(config.rollout),
         "optimizer": dataclasses.asdict(config.optimizer),
-        "method": "SLSQP on K / bound with exact CasADi gradients; continuation over size; "
-                  "LQR seeds at the equilibrium where continuation does not recover",
+        "method": "trust-region-safeguarded SLSQP on K / bound with exact CasADi gradients; "
+                  "continuation over size; LQR seeds at the equilibrium where continuation does not recover",
+        "onset_table": None if onset_table is None else {
+            "file": Path(onset_table).name, "sha256": file_checksum(Path(onset_table))},
         "lqr_upright": lqr.tolist(),
         "gain_bounds": bounds.tolist(),
         "gain_bound_reason": BOUND_REASON,
@@ -136,12 +152,16 @@ def main(argv: list[str] | None = None) -> int:
     try:
         config = load_optimize_config(args.config)
         kinds = [PushKind(k) for k in args.kind] if args.kind else [s.kind for s in config.tables]
-        tables = build_tables(config, kinds, args.workers or config.workers)
-        for kind, table in tables.items():
-            output = config.table(kind).output
-            if args.output_dir:
-                args.output_dir.mkdir(parents=True, exist_ok=True)
-                output = args.output_dir / output.name
+        outputs = {spec.kind: spec.output for spec in config.tables}
+        if args.output_dir:
+            args.output_dir.mkdir(parents=True, exist_ok=True)
+            outputs = {kind: args.output_dir / path.name for kind, path in outputs.items()}
+        for kind in sorted(kinds, key=lambda k: k is PushKind.CONSTANT):  # impulses first
+            impulse = outputs.get(PushKind.IMPULSE)
+            if kind is PushKind.CONSTANT and impulse is not None and not impulse.is_file():
+                impulse = config.table(PushKind.IMPULSE).output
+            table = build_table(config, kind, args.workers or config.workers, impulse)
+            output = outputs[kind]
             table.save(output)
             recovered = sum(e.recovered_paper for e in table.entries)
             print(f"{output}: {len(table.entries)} entries, {recovered} recover (paper criterion), "
