@@ -4,6 +4,7 @@ Every rollout starts upright at rest; impulses are 0.1 s pushes from t = 0, cons
 from t = 0 on.  Rollouts use the shipped config's settings with the horizon extended to 6 s, so
 the settle check of evaluation.judge looks at 5-6 s, beyond the optimisation horizon (4 s).
 """
+import json
 from dataclasses import replace
 from pathlib import Path
 
@@ -161,3 +162,18 @@ def test_size_zero_entry_copies_first_size(tables: dict[PushKind, GainTable], ki
             zero, first = table.entry(0, j, k), table.entry(1, j, k)
             np.testing.assert_array_equal(zero.gains, first.gains)
             np.testing.assert_array_equal(zero.desired, np.zeros(4))
+
+
+def test_shipped_tables_come_from_the_shipped_config(repo_root: Path) -> None:
+    """The tables record the checksum of the config that made them (regenerate after editing it),
+    and the constant table the checksum of the impulse table it starts from."""
+    from balance_ros.core.model import file_checksum
+
+    config = repo_root / 'config' / 'optimize_sagittal.yaml'
+    impulse = repo_root / 'gain_tables' / 'sagittal_impulse.json'
+    constant = repo_root / 'gain_tables' / 'sagittal_constant.json'
+    for path in (impulse, constant):
+        provenance = json.loads(path.read_text())['provenance']
+        assert provenance['config_sha256'] == file_checksum(config), path
+    onset = json.loads(constant.read_text())['provenance']['onset_table']
+    assert onset == {'file': impulse.name, 'sha256': file_checksum(impulse)}
