@@ -17,7 +17,7 @@ from typing import Any
 
 from tqdm import tqdm
 
-from balance_ros.core.benchmark import CASES, CONTROLLERS, CRITERIA, run_benchmark
+from balance_ros.core.benchmark import CASES, CONTROLLERS, CRITERIA, SUITE, run_benchmark
 from balance_ros.core.errors import BalanceError
 from balance_ros.core.push import PushKind
 
@@ -37,9 +37,9 @@ CELL = 13
 
 def format_table(result: dict[str, Any]) -> str:
     """The result as a text table: each limit with its ratio to the reference limit."""
-    columns = [(c, k) for c in (*CONTROLLERS, "reference") for k in CRITERIA]
+    columns = [(c, k) for c in (*CONTROLLERS, SUITE, "reference") for k in CRITERIA]
     lines = [
-        f"{'case':<18}{'unit':<5}" + "".join(f"{c:<{2 * CELL}}" for c in (*CONTROLLERS, "reference")),
+        f"{'case':<18}{'unit':<5}" + "".join(f"{c:<{2 * CELL}}" for c in (*CONTROLLERS, SUITE, "reference")),
         " " * 23 + "".join(f"{k:<{CELL}}" for _, k in columns),
     ]
     for case in (c for c in CASES if c in result):
@@ -59,7 +59,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--config", type=Path, default=DEFAULT_CONFIG, help="optimisation config with the tables")
     args = parser.parse_args(argv)
     try:
-        with tqdm(total=len(CASES) * len(CONTROLLERS), unit="job", desc="benchmark", file=sys.stderr) as bar:
+        with tqdm(total=len(CASES) * (len(CONTROLLERS) + 1), unit="job", desc="benchmark", file=sys.stderr) as bar:
             result = run_benchmark(args.config, progress=bar.update)
     except BalanceError as exc:
         print(f"recovery: {exc}", file=sys.stderr)

@@ -6,7 +6,7 @@ import pytest
 import yaml
 
 from balance_ros.core.benchmark import (
-    CONTROLLERS, COARSE_STEPS, CRITERIA, UprightLqr, largest_recovered, recovers, run_benchmark,
+    CONTROLLERS, COARSE_STEPS, CRITERIA, SUITE, UprightLqr, largest_recovered, recovers, run_benchmark,
 )
 from balance_ros.core.config import load_optimize_config
 from balance_ros.core.push import Push, PushKind
@@ -73,7 +73,7 @@ def test_benchmark_result_structure(config_path: Path) -> None:
     assert set(result) == {'impulse_forward', 'table_build_seconds'}
     assert result['table_build_seconds'] > 0
     case = result['impulse_forward']
-    assert set(case) == set(CONTROLLERS)
+    assert set(case) == {*CONTROLLERS, SUITE}
     for limits in case.values():
         assert set(limits) == set(CRITERIA)
         assert all(isinstance(v, float) and 0 < v <= 30.0 for v in limits.values())

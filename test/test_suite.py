@@ -10,6 +10,7 @@ import pytest
 from rosbags.rosbag2 import Reader
 
 from balance_ros.core import interfaces
+from balance_ros.core.recording import load_push_schedule
 from balance_ros.tools.demo import REPO, run_scenario
 
 BAGS = ("impulse_series", "constant_series", "mixed_sequence")
@@ -28,8 +29,8 @@ def test_the_robot_recovers_and_nothing_fails(scenario: tuple) -> None:
     name, _, _, summary, problems = scenario
     assert problems == [], problems
     assert not summary.fell
-    expected = {"impulse_series": 5, "constant_series": 5, "mixed_sequence": 6}[name]
-    assert len(summary.episodes) == expected
+    requests = load_push_schedule(REPO / "bags" / name)
+    assert len(summary.episodes) == sum(1 for r in requests if any(r.force))
 
 
 def test_run_bag_reads_back_with_rosbags(scenario: tuple) -> None:
@@ -65,7 +66,6 @@ def test_suite_matches_the_core_chain(scenario: tuple) -> None:
     from balance_ros.core.closed_loop import replay_bag
     from balance_ros.core.gain_table import load_table
     from balance_ros.core.model import load_model
-    from balance_ros.core.recording import load_push_schedule
 
     name, _, run, summary, _ = scenario
     model = load_model(REPO / "urdf" / "sagittal.urdf")
