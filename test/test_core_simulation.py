@@ -16,8 +16,9 @@ from balance_ros.core.interfaces import PushWrench
 from balance_ros.core.model import RobotModel
 from balance_ros.core.push import Push, PushKind, force_profile
 from balance_ros.core.rollout import RolloutFactory
+from balance_ros.core.joints import JointOrder
 from balance_ros.core.simulation import (
-    JointOrder, LoopStatistics, RequestOutcome, Sample, Simulation, SimulatorSettings,
+    LoopStatistics, RequestOutcome, Sample, Simulation, SimulatorSettings,
 )
 
 HEAD = 1.4918
@@ -96,10 +97,10 @@ def test_joint_order_maps_both_ways() -> None:
 
 
 @pytest.mark.parametrize(('names', 'message'), [
-    (('ankle', 'knee'), r"unknown: \['knee'\], missing: \['hip'\]"),
-    (('ankle',), r"missing: \['hip'\]"),
-    (('hip', 'hip'), r"missing: \['ankle'\]"),
-    (('ankle', 'hip', 'hip'), 'once'),
+    (('ankle', 'knee'), r"unknown names \['knee'\]"),
+    (('ankle',), r"missing names \['hip'\]"),
+    (('hip', 'hip'), r"duplicate names \['hip'\]"),
+    (('ankle', 'hip', 'hip'), 'duplicate names'),
 ])
 def test_joint_order_rejects_other_joint_sets(names: tuple, message: str) -> None:
     """Unknown, missing or repeated joint names are a ConfigError saying which."""

@@ -29,7 +29,7 @@ from balance_ros.core.config import load_optimize_config
 from balance_ros.core.lqr import lqr_gains
 from balance_ros.core.model import RobotModel
 from balance_ros.core.rollout import RolloutFactory
-from balance_ros.core.simulation import JointOrder
+from balance_ros.core.joints import JointOrder
 from balance_ros.nodes.common import ERROR, OK, RELIABLE, WARN
 
 JOINTS = ('hip', 'ankle')

@@ -37,7 +37,8 @@ from balance_ros.core.errors import ConfigError
 from balance_ros.core.interfaces import PushEstimate
 from balance_ros.core.model import GRAVITY, RobotModel
 from balance_ros.core.push import IMPULSE_DURATION, PushKind
-from balance_ros.core.safety import match_joint_state, name_indices
+from balance_ros.core.joints import name_indices
+from balance_ros.core.safety import match_joint_state
 from balance_ros.core.settings import RobotSettings, positive, require, setting
 
 STAMP_RESOLUTION = 1e-9

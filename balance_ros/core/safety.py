@@ -60,6 +60,7 @@ from balance_ros.core.gain_table import GainTable
 from balance_ros.core.interfaces import parse_gain_labels
 from balance_ros.core.model import RobotModel
 from balance_ros.core.settings import RobotSettings, positive, require, setting
+from balance_ros.core.joints import name_indices
 
 JOINT_REJECTED = "joint state rejected"
 OUT_OF_ORDER = "joint state out of order"
@@ -158,21 +159,6 @@ class Schedule:
 
     gains: np.ndarray
     desired: np.ndarray
-
-
-def name_indices(names: Sequence[str], expected: Sequence[str], what: str) -> np.ndarray:
-    """For each expected name, its index in ``names``; ConfigError on duplicate, unknown or missing names."""
-    names = list(names)
-    duplicates = sorted({n for n in names if names.count(n) > 1})
-    if duplicates:
-        raise ConfigError(f"{what}: duplicate names {duplicates}")
-    unknown = [n for n in names if n not in expected]
-    if unknown:
-        raise ConfigError(f"{what}: unknown names {unknown} (expected {list(expected)})")
-    missing = [n for n in expected if n not in names]
-    if missing:
-        raise ConfigError(f"{what}: missing names {missing}")
-    return np.array([names.index(n) for n in expected], dtype=int)
 
 
 def _finite(values: Sequence[float], what: str) -> np.ndarray:

@@ -26,6 +26,7 @@ import numpy as np
 from balance_ros.core.dynamics import Dynamics, GroundReaction
 from balance_ros.core.errors import BalanceError, ConfigError
 from balance_ros.core.interfaces import PushWrench
+from balance_ros.core.joints import JointOrder
 from balance_ros.core.model import PushPoint, RobotModel
 from balance_ros.core.settings import RobotSettings, positive, require, setting
 
@@ -83,36 +84,6 @@ class SimulatorSettings(RobotSettings):
     def substeps(self) -> int:
         """Physics steps per control period."""
         return int(round(self.control_period / self.physics_dt))
-
-
-class JointOrder:
-    """Maps values between an external joint order (a parameter's, a message's) and model order."""
-
-    def __init__(self, model_names: Sequence[str], names: Sequence[str], source: str = "joint names") -> None:
-        self.names = tuple(names)
-        unknown = [n for n in self.names if n not in model_names]
-        missing = [n for n in model_names if n not in self.names]
-        if unknown or missing or len(self.names) != len(model_names):
-            raise ConfigError(
-                f"{source} {list(self.names)} must name each joint of the model {list(model_names)} once"
-                f" (unknown: {unknown}, missing: {missing})"
-            )
-        self._index = np.array([list(model_names).index(n) for n in self.names])
-
-    def to_model(self, values: Sequence[float]) -> np.ndarray:
-        """Values in this order, re-ordered to model order; ConfigError on a wrong count."""
-        values = np.asarray(values, dtype=float)
-        if values.shape != self._index.shape:
-            raise ConfigError(
-                f"expected {len(self.names)} values (one per joint of {list(self.names)}), got {values.size}"
-            )
-        out = np.empty_like(values)
-        out[self._index] = values
-        return out
-
-    def from_model(self, values: np.ndarray) -> np.ndarray:
-        """Model-order values, re-ordered to this order."""
-        return np.asarray(values, dtype=float)[self._index]
 
 
 @dataclass(frozen=True)
