@@ -58,9 +58,9 @@ from balance_ros.core.control import control_torque, effort_bounds
 from balance_ros.core.errors import ConfigError, TableError
 from balance_ros.core.gain_table import GainTable
 from balance_ros.core.interfaces import parse_gain_labels
+from balance_ros.core.joints import name_indices
 from balance_ros.core.model import RobotModel
 from balance_ros.core.settings import RobotSettings, positive, require, setting
-from balance_ros.core.joints import name_indices
 
 JOINT_REJECTED = "joint state rejected"
 OUT_OF_ORDER = "joint state out of order"
