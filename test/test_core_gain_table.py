@@ -312,3 +312,19 @@ def test_lookup_non_finite() -> None:
     """A NaN push size is refused."""
     with pytest.raises(TableError):
         _table().lookup(float('nan'), 0.5, 0.0)
+
+
+def test_blend_flag_must_be_boolean(tmp_path: Path) -> None:
+    """An entry's blend_above_recovers, when present, must be true or false."""
+    import json
+
+    from balance_ros.core.errors import TableError
+    from balance_ros.core.gain_table import load_table
+
+    shipped = Path(__file__).resolve().parent.parent / 'gain_tables' / 'sagittal_impulse.json'
+    doc = json.loads(shipped.read_text())
+    doc['entries'][3]['blend_above_recovers'] = 'yes'
+    path = tmp_path / 'bad.json'
+    path.write_text(json.dumps(doc))
+    with pytest.raises(TableError, match=r"bad\.json: entry 3: field 'blend_above_recovers'"):
+        load_table(path)

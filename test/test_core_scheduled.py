@@ -106,10 +106,30 @@ def _halfway_pushes(table: GainTable, head_index: int) -> list[tuple[Push, str]]
                 pushes.append((Push(table.kind, size, a.height, direction), f'size {a.size:g}|{b.size:g}'))
         for i in range(table.sizes.size):
             a, b = table.entry(i, head_index - 1, k), table.entry(i, head_index, k)
-            if a.recovered_paper and b.recovered_paper:
+            if a.recovered_paper and b.recovered_paper and a.blend_above_recovers:
                 height = 0.5 * (a.height + b.height)
                 pushes.append((Push(table.kind, a.size, height, direction), f'height {a.height:g}|{b.height:g}'))
     return pushes
+
+
+@pytest.mark.parametrize('kind', KINDS, ids=lambda k: k.value)
+def test_unverified_blends_are_rare_and_reported(tables: dict[PushKind, GainTable], kind: PushKind) -> None:
+    """Row pairs whose blend the table could not make recover are marked; lookups between them
+    say "not recovering" (the scheduler reports it), and they are few."""
+    table = tables[kind]
+    pairs = marked = 0
+    for k, direction in enumerate(table.directions):
+        for j in range(table.heights.size - 1):
+            for i in range(table.sizes.size):
+                a, b = table.entry(i, j, k), table.entry(i, j + 1, k)
+                if not (a.recovered_paper and b.recovered_paper):
+                    continue
+                pairs += 1
+                found = table.lookup(a.size, 0.5 * (a.height + b.height), direction)
+                assert found.recovered_paper == a.blend_above_recovers
+                marked += not a.blend_above_recovers
+    assert pairs > 0 and marked <= 0.1 * pairs, f'{marked} of {pairs} row blends unverified'
+
 
 
 @pytest.mark.parametrize('kind', KINDS, ids=lambda k: k.value)
@@ -166,7 +186,7 @@ def test_size_zero_entry_copies_first_size(tables: dict[PushKind, GainTable], ki
 
 def test_shipped_tables_come_from_the_shipped_config(repo_root: Path) -> None:
     """The tables record the checksum of the config that made them (regenerate after editing it),
-    and the constant table the checksum of the impulse table it starts from."""
+    and the constant table the checksum of the impulse table it starts from (if it does)."""
     from balance_ros.core.model import file_checksum
 
     config = repo_root / 'config' / 'optimize_sagittal.yaml'
@@ -175,5 +195,8 @@ def test_shipped_tables_come_from_the_shipped_config(repo_root: Path) -> None:
     for path in (impulse, constant):
         provenance = json.loads(path.read_text())['provenance']
         assert provenance['config_sha256'] == file_checksum(config), path
-    onset = json.loads(constant.read_text())['provenance']['onset_table']
-    assert onset == {'file': impulse.name, 'sha256': file_checksum(impulse)}
+    provenance = json.loads(constant.read_text())['provenance']
+    if provenance['optimizer']['onset_prefix'] > 0:
+        assert provenance['onset_table'] == {'file': impulse.name, 'sha256': file_checksum(impulse)}
+    else:
+        assert provenance['onset_table'] is None

@@ -39,6 +39,7 @@ class TableEntry:
     recovered_paper: bool
     recovered_physical: bool
     note: str = ""
+    blend_above_recovers: bool = True
 
     def to_json(self) -> dict[str, Any]:
         """The entry as a JSON object."""
@@ -47,6 +48,7 @@ class TableEntry:
             "K": self.gains.tolist(), "x_desired": self.desired.tolist(), "cost": self.cost,
             "converged": self.converged, "recovered_paper": self.recovered_paper,
             "recovered_physical": self.recovered_physical, "note": self.note,
+            "blend_above_recovers": self.blend_above_recovers,
         }
 
 
@@ -133,6 +135,8 @@ class GainTable:
 
         Directions interpolate linearly around the circle when the axis has three or more
         directions; a planar table (e.g. forward and backward only) uses the nearest one.
+        Between two rows the result only counts as recovering where the table verified that
+        the blend of those rows recovers (``blend_above_recovers`` of the lower row's entries).
         """
         clamped: list[str] = []
         size_pairs = _bracket(self.sizes, size, "size", clamped)
@@ -141,6 +145,7 @@ class GainTable:
         gains = np.zeros_like(self.entries[0].gains)
         desired = np.zeros_like(self.entries[0].desired)
         paper = physical = True
+        blended = len([w for _, w in height_pairs if w > 0]) == 2
         for i, wi in size_pairs:
             for j, wj in height_pairs:
                 for k, wk in direction_pairs:
@@ -150,8 +155,9 @@ class GainTable:
                     entry = self._grid[(i, j, k)]
                     gains += weight * entry.gains
                     desired += weight * entry.desired
-                    paper &= entry.recovered_paper
-                    physical &= entry.recovered_physical
+                    verified = entry.blend_above_recovers or not blended or j != height_pairs[0][0]
+                    paper &= entry.recovered_paper and verified
+                    physical &= entry.recovered_physical and verified
         return Lookup(gains, desired, tuple(clamped), paper, physical)
 
     def _direction_weights(self, direction: float, clamped: list[str]) -> list[tuple[int, float]]:
@@ -221,6 +227,13 @@ def _bracket_periodic(axis: np.ndarray, value: float) -> list[tuple[int, float]]
     return [(int(order[lower]), 1.0 - t), (int(order[upper]), t)]
 
 
+def _flag(raw: dict[str, Any], key: str, where: str) -> bool:
+    value = raw.get(key, True)
+    if not isinstance(value, bool):
+        raise TableError(f"{where}: field '{key}' must be true or false")
+    return value
+
+
 def _require(doc: dict[str, Any], key: str, kind: type | tuple[type, ...], name: str) -> Any:
     if key not in doc:
         raise TableError(f"{name}: missing field '{key}'")
@@ -257,6 +270,7 @@ def table_from_json(doc: Any, name: str, path: Path | None = None) -> GainTable:
                     cost=float(raw["cost"]), converged=bool(raw["converged"]),
                     recovered_paper=bool(raw["recovered_paper"]),
                     recovered_physical=bool(raw["recovered_physical"]), note=str(raw.get("note", "")),
+                    blend_above_recovers=_flag(raw, "blend_above_recovers", where),
                 )
             )
         except KeyError as exc:

@@ -257,3 +257,52 @@ def optimize_series(
             f"no push: gains of the {first.size:g} push (small-push optimum is size-independent)",
         ))
     return entries
+
+
+def blend_recovers(factory: RolloutFactory, lower: TableEntry, upper: TableEntry,
+                   kind: PushKind, settings: OptimizerSettings) -> bool:
+    """Whether the gains halfway between two entries of neighbouring heights recover the
+    halfway push (the scheduler interpolates linearly between rows)."""
+    height = 0.5 * (lower.height + upper.height)
+    desired = 0.5 * (lower.desired + upper.desired)
+    problem = make_problem(factory, Push(kind, lower.size, height, lower.direction), desired,
+                           settings.constant_initial_states)
+    return evaluate(factory, problem, 0.5 * (lower.gains + upper.gains))[1].paper
+
+
+def repair_height_blends(
+    factory: RolloutFactory, kind: PushKind, rows: dict[float, list[TableEntry]], bounds: np.ndarray,
+    settings: OptimizerSettings, progress: Callable[[], None] = lambda: None,
+) -> dict[float, list[TableEntry]]:
+    """Make gains interpolated between neighbouring rows recover (one direction's rows).
+
+    Rows are optimised independently and can settle in different basins, whose halfway blend
+    falls although both ends recover.  Where that happens, the lower row's entry is optimised
+    again for its own push, seeded with the upper row's gains, and kept if it still recovers
+    and its blend does too (rows are taken from the head down, so an entry is only changed
+    before it becomes the upper end of a pair).  Where that fails the lower entry is marked
+    ``blend_above_recovers = False``, so lookups between those rows report the push as not
+    recovering.
+    """
+    heights = sorted(rows)
+    rows = {h: list(entries) for h, entries in rows.items()}
+    for below, above in reversed(list(zip(heights, heights[1:]))):  # from the head down
+        for i, (low, high) in enumerate(zip(rows[below], rows[above])):
+            progress()
+            if low.size == 0 or not (low.recovered_paper and high.recovered_paper):
+                continue
+            if blend_recovers(factory, low, high, kind, settings):
+                continue
+            push = Push(kind, low.size, low.height, low.direction)
+            problem = make_problem(factory, push, low.desired, settings.constant_initial_states)
+            result = optimize_entry(factory, problem, high.gains, bounds, settings)
+            repaired = TableEntry(
+                low.size, low.height, low.direction, result.gains, low.desired, result.cost,
+                result.converged, result.verdict.paper, result.verdict.physical,
+                f"{result.verdict.reason}; re-optimised from the {high.height:g} m entry so that "
+                f"gains between the rows recover")
+            if result.verdict.paper and blend_recovers(factory, repaired, high, kind, settings):
+                rows[below][i] = repaired
+            else:
+                rows[below][i] = replace(low, blend_above_recovers=False)
+    return rows

@@ -28,7 +28,7 @@ from balance_ros.core.errors import BalanceError
 from balance_ros.core.gain_table import GainTable, TableEntry, load_table
 from balance_ros.core.lqr import lqr_gains
 from balance_ros.core.model import file_checksum
-from balance_ros.core.optimize import gain_bounds, optimize_series
+from balance_ros.core.optimize import gain_bounds, optimize_series, repair_height_blends
 from balance_ros.core.push import IMPULSE_DURATION, Push, PushKind
 from balance_ros.core.rollout import RolloutFactory
 
@@ -102,8 +102,29 @@ def build_table(config: OptimizeConfig, kind: PushKind, workers: int, impulse_ta
             while not ticks.empty():
                 ticks.get()
                 bar.update()
-    seconds = time.perf_counter() - started
-    return _assemble(config, specs[0], results, seconds, onset)
+    return _finish(config, specs[0], results, time.perf_counter() - started, onset)
+
+
+def _finish(config: OptimizeConfig, spec: TableSpec, results: dict[tuple[PushKind, float, float], list[TableEntry]],
+            seconds: float, onset: str | None) -> GainTable:
+    """The last pass (gains between neighbouring rows must recover), then the table."""
+    _, factory, _, bounds = _setup(str(config.path))
+    started = time.perf_counter()
+    with tqdm(total=len(spec.sizes) * (len(spec.heights) - 1) * len(spec.directions), unit="pair",
+              desc="checking gains between rows", file=sys.stderr) as bar:
+        for direction in spec.directions:
+            rows = {h: results[(spec.kind, h, direction)] for h in spec.heights}
+            repaired = repair_height_blends(factory, spec.kind, rows, bounds, config.optimizer, bar.update)
+            results.update({(spec.kind, h, direction): entries for h, entries in repaired.items()})
+    return _assemble(config, spec, results, seconds + time.perf_counter() - started, onset)
+
+
+def rows_of(table: GainTable) -> dict[tuple[PushKind, float, float], list[TableEntry]]:
+    """A table's entries by row (kind, height, direction), sizes ascending."""
+    rows: dict[tuple[PushKind, float, float], list[TableEntry]] = {}
+    for entry in sorted(table.entries, key=lambda e: e.size):
+        rows.setdefault((table.kind, entry.height, entry.direction), []).append(entry)
+    return rows
 
 
 def _assemble(
@@ -148,6 +169,9 @@ def main(argv: list[str] | None = None) -> int:
                         help="build only this table (repeatable; default: all configured)")
     parser.add_argument("--workers", type=int, help="worker processes (default: the config's)")
     parser.add_argument("--output-dir", type=Path, help="write tables here instead of the config's paths")
+    parser.add_argument("--from-tables", type=Path, metavar="DIR",
+                        help="skip the per-push optimisation: take the entries of the tables in DIR (made "
+                             "with this config) and run only the final pass between rows")
     args = parser.parse_args(argv)
     try:
         config = load_optimize_config(args.config)
@@ -160,7 +184,13 @@ def main(argv: list[str] | None = None) -> int:
             impulse = outputs.get(PushKind.IMPULSE)
             if kind is PushKind.CONSTANT and impulse is not None and not impulse.is_file():
                 impulse = config.table(PushKind.IMPULSE).output
-            table = build_table(config, kind, args.workers or config.workers, impulse)
+            if args.from_tables:
+                done = load_table(args.from_tables / outputs[kind].name, config.load_model())
+                onset = done.provenance.get("onset_table")
+                table = _finish(config, config.table(kind), rows_of(done), float(done.provenance["build_seconds"]),
+                                None if onset is None else str(args.from_tables / onset["file"]))
+            else:
+                table = build_table(config, kind, args.workers or config.workers, impulse)
             output = outputs[kind]
             table.save(output)
             recovered = sum(e.recovered_paper for e in table.entries)
