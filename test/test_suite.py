@@ -71,7 +71,8 @@ def test_suite_matches_the_core_chain(scenario: tuple) -> None:
     model = load_model(REPO / "urdf" / "sagittal.urdf")
     tables = [load_table(REPO / "gain_tables" / f"sagittal_{k}.json", model) for k in ("impulse", "constant")]
     first_request = load_push_schedule(REPO / "bags" / name)[0].stamp_ns * 1e-9
-    start = round(summary.episodes[0].start - first_request, 2)
+    first_push = run.push_time[np.flatnonzero(np.abs(run.push_force) > 0)[0]]
+    start = round(first_push - first_request, 2)
     offline = replay_bag(model, *tables, REPO / "bags" / name, start=start, tail=1.0)
     common = min(len(offline.time), len(run.state_time))
     np.testing.assert_allclose(run.state_time[:common], offline.time[:common], atol=1e-9)
