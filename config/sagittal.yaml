@@ -18,7 +18,7 @@ simulator:
     lockstep_timeout: 1.0  # wall seconds to wait for a command before applying the last one ('controller late')
     # initial_positions: []  (unset) rest posture at start and on reset (rad), one per joint in `joints` order; empty: upright
     duration: 0.0  # stop after this much sim time (s) and exit; 0: run until stopped
-    min_subscribers: 1  # lockstep starts once /joint_states has this many matched subscribers (and the commands a publisher): 3 for estimator, controller and recorder, so none of them misses the start
+    min_subscribers: 1  # the run starts once /joint_states has this many matched subscribers (in lockstep also the commands a publisher): 3 for estimator, controller and recorder, so none misses the start
     latency_window: 1000  # periods in the rolling latency and real-time-factor statistics
 
 push_estimator:

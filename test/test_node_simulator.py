@@ -334,6 +334,8 @@ def test_realtime_mode_runs_against_wall_time(context: Context, tmp_path: Path) 
     clocks: list[tuple[int, float]] = []
     node.create_subscription(Clock, interfaces.CLOCK, lambda m: clocks.append((ns(m.clock), time.monotonic())),
                              RELIABLE)
+    # the simulator starts once our /joint_states subscription is matched, so /clock is too
+    node.create_subscription(JointState, interfaces.JOINT_STATES, lambda m: None, RELIABLE)
     process = start_simulator(log, 'mode:=realtime', f'duration:={REALTIME_DURATION}')
     try:
         deadline = time.monotonic() + WAIT

@@ -57,8 +57,8 @@ class SimulatorSettings(RobotSettings):
     )
     duration: float = setting(0.0, "stop after this much sim time (s) and exit; 0: run until stopped")
     min_subscribers: int = setting(
-        1, "lockstep starts once /joint_states has this many matched subscribers (and the commands a "
-           "publisher): 3 for estimator, controller and recorder, so none of them misses the start")
+        1, "the run starts once /joint_states has this many matched subscribers (in lockstep also the "
+           "commands a publisher): 3 for estimator, controller and recorder, so none misses the start")
     latency_window: int = setting(1000, "periods in the rolling latency and real-time-factor statistics")
 
     def __post_init__(self) -> None:

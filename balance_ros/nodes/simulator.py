@@ -247,17 +247,20 @@ class SimulatorNode(Node):
             self.context.try_shutdown()
         return sample.fall is not None
 
-    def _wait_for_controller(self) -> None:
-        self._status = "waiting for a controller"
+    def _wait_for_peers(self, controller: bool) -> None:
+        """Until /joint_states has min_subscribers matched subscribers (and, with ``controller``,
+        the commands a publisher), so nobody misses the start."""
+        self._status = "waiting for peers"
         wanted = self.settings.min_subscribers
-        self.get_logger().info(f"waiting for {wanted} subscriber(s) of {interfaces.JOINT_STATES} and a publisher "
-                               f"of {interfaces.EFFORT_COMMANDS}")
+        self.get_logger().info(f"waiting for {wanted} subscriber(s) of {interfaces.JOINT_STATES}"
+                               + (f" and a publisher of {interfaces.EFFORT_COMMANDS}" if controller else ""))
         while not self._stop.wait(DISCOVERY_POLL):
-            if self._joint_pub.get_subscription_count() >= wanted and self._command_sub.get_publisher_count():
+            if self._joint_pub.get_subscription_count() >= wanted and (
+                    not controller or self._command_sub.get_publisher_count()):
                 return
 
     def _lockstep(self) -> None:
-        self._wait_for_controller()
+        self._wait_for_peers(controller=True)
         self._status = "lockstep"
         timeout = self.settings.lockstep_timeout
         with self._lock:
@@ -287,6 +290,7 @@ class SimulatorNode(Node):
         return lambda: self._diagnostics.clear("controller late")
 
     def _realtime(self) -> None:
+        self._wait_for_peers(controller=False)
         self._status = "realtime"
         dt, limit = self.settings.physics_dt, BEHIND_PERIODS * self.settings.control_period
         with self._lock:
