@@ -165,6 +165,11 @@ def run(make_node: Callable[[], Node], argv: list[str] | None = None) -> int:
         return 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        # rclpy can fail to take a message whose context a SIGINT/SIGTERM just shut down;
+        # that is the end of a clean shutdown, anything else is a real error
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             close = getattr(node, "close", None)
