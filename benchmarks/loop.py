@@ -24,7 +24,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from balance_ros.core.run_analysis import RunSummary
+from balance_ros.core.io.run_analysis import RunSummary
 from balance_ros.tools.demo import REPO, run_scenario
 
 BAGS = ("impulse_series", "constant_series", "mixed_sequence")

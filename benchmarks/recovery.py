@@ -4,7 +4,7 @@
 
 Rows are push cases, columns controller × criterion ('paper': joint limits and at rest at the
 end; 'physical': also the foot's friction, no pull and centre of pressure on the sole).  Each
-figure is followed by its ratio to the reference limit.  The logic is balance_ros.core.benchmark.
+figure is followed by its ratio to the reference limit.  The logic is balance_ros.core.optimization.benchmark.
 """
 
 from __future__ import annotations
@@ -17,9 +17,9 @@ from typing import Any
 
 from tqdm import tqdm
 
-from balance_ros.core.benchmark import CASES, CONTROLLERS, CRITERIA, SUITE, run_benchmark
+from balance_ros.core.optimization.benchmark import CASES, CONTROLLERS, CRITERIA, SUITE, run_benchmark
 from balance_ros.core.errors import BalanceError
-from balance_ros.core.push import PushKind
+from balance_ros.core.model.push import PushKind
 
 # Reference limits: the largest push any controller within the same joint and torque limits
 # recovers from, push at the head, ending at rest; measured by trajectory optimisation by the

@@ -31,7 +31,7 @@ def repo_root() -> Path:
 from typing import TYPE_CHECKING  # noqa: E402
 
 if TYPE_CHECKING:
-    from balance_ros.core.model import RobotModel
+    from balance_ros.core.model.robot import RobotModel
 
 
 @pytest.fixture(scope='session')
@@ -43,7 +43,7 @@ def sagittal_urdf(repo_root: Path) -> Path:
 @pytest.fixture(scope='session')
 def sagittal_model(sagittal_urdf: Path) -> 'RobotModel':
     """The sagittal two-link model, loaded once per session (compiled-function caches key on it)."""
-    from balance_ros.core.model import load_model
+    from balance_ros.core.model.robot import load_model
     return load_model(sagittal_urdf)
 
 

@@ -1,16 +1,16 @@
-"""Recovery benchmark (balance_ros.core.benchmark) and the figure report (balance-report)."""
+"""Recovery benchmark (balance_ros.core.optimization.benchmark) and the figure report (balance-report)."""
 from dataclasses import replace
 from pathlib import Path
 
 import pytest
 import yaml
 
-from balance_ros.core.benchmark import (
+from balance_ros.core.optimization.benchmark import (
     CONTROLLERS, COARSE_STEPS, CRITERIA, SUITE, UprightLqr, largest_recovered, recovers, run_benchmark,
 )
-from balance_ros.core.config import load_optimize_config
-from balance_ros.core.push import Push, PushKind
-from balance_ros.core.rollout import RolloutFactory
+from balance_ros.core.optimization.config import load_optimize_config
+from balance_ros.core.model.push import Push, PushKind
+from balance_ros.core.optimization.rollout import RolloutFactory
 from balance_ros.tools import report
 
 PNG_MAGIC = b'\x89PNG\r\n\x1a\n'

@@ -1,4 +1,4 @@
-"""Tests of balance_ros.core.bag_io: rosbag2 (v9, MCAP) bags without DDS."""
+"""Tests of balance_ros.core.io.bag_io: rosbag2 (v9, MCAP) bags without DDS."""
 
 from __future__ import annotations
 
@@ -18,8 +18,8 @@ from rosbags.rosbag2 import Reader as RosbagsReader
 from rosbags.serde import SerdeError
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-from balance_ros.core import bag_io
-from balance_ros.core.bag_io import (
+from balance_ros.core.io import bag_io
+from balance_ros.core.io.bag_io import (
     BagMessage,
     BagReader,
     BagWriter,
@@ -660,7 +660,7 @@ def test_serialize_and_deserialize_errors() -> None:
 
 
 def test_bag_io_does_not_import_rclpy() -> None:
-    code = ('import sys, balance_ros.core.bag_io as b; b.message_definition("%s"); '
+    code = ('import sys, balance_ros.core.io.bag_io as b; b.message_definition("%s"); '
             'assert "rclpy" not in sys.modules, "bag_io imported rclpy"' % JS)
     subprocess.run([sys.executable, '-c', code], check=True, cwd=REPO)
 

@@ -7,11 +7,11 @@ from pathlib import Path
 
 import pytest
 
-from balance_ros.core.closed_loop import replay_bag, run_closed_loop
-from balance_ros.core.gain_table import GainTable, load_table
-from balance_ros.core.interfaces import PushWrench
-from balance_ros.core.model import RobotModel
-from balance_ros.core.recording import PushRequest
+from balance_ros.core.control.closed_loop import replay_bag, run_closed_loop
+from balance_ros.core.control.gain_table import GainTable, load_table
+from balance_ros.core.io.interfaces import PushWrench
+from balance_ros.core.model.robot import RobotModel
+from balance_ros.core.io.recording import PushRequest
 
 
 @pytest.fixture(scope="module")

@@ -7,9 +7,9 @@ from typing import Any
 import pytest
 import yaml
 
-from balance_ros.core.config import load_optimize_config
+from balance_ros.core.optimization.config import load_optimize_config
 from balance_ros.core.errors import ConfigError
-from balance_ros.core.push import PushKind
+from balance_ros.core.model.push import PushKind
 
 
 def test_shipped_config_loads(optimize_config_path: Path, repo_root: Path, sagittal_urdf: Path) -> None:

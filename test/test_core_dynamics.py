@@ -13,13 +13,13 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from balance_ros.core.config import load_optimize_config
-from balance_ros.core.control import control_torque, effort_bounds
-from balance_ros.core.dynamics import Dynamics
-from balance_ros.core.model import RobotModel
-from balance_ros.core.push import Push, PushKind, force_profile
-from balance_ros.core.rollout import RolloutFactory
-from balance_ros.core.symbolic import SymbolicModel
+from balance_ros.core.optimization.config import load_optimize_config
+from balance_ros.core.control.law import control_torque, effort_bounds
+from balance_ros.core.dynamics.rigid import Dynamics
+from balance_ros.core.model.robot import RobotModel
+from balance_ros.core.model.push import Push, PushKind, force_profile
+from balance_ros.core.optimization.rollout import RolloutFactory
+from balance_ros.core.dynamics.symbolic import SymbolicModel
 
 
 @dataclass(frozen=True)

@@ -5,13 +5,13 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from balance_ros.core.config import load_optimize_config
-from balance_ros.core.dynamics import Dynamics
-from balance_ros.core.equilibrium import equilibrium
+from balance_ros.core.optimization.config import load_optimize_config
+from balance_ros.core.dynamics.rigid import Dynamics
+from balance_ros.core.optimization.equilibrium import equilibrium
 from balance_ros.core.errors import EquilibriumError
-from balance_ros.core.lqr import closed_loop_spectral_radius, linearize, lqr_gains
-from balance_ros.core.model import PushPoint, RobotModel
-from balance_ros.core.rollout import RolloutFactory
+from balance_ros.core.optimization.lqr import closed_loop_spectral_radius, linearize, lqr_gains
+from balance_ros.core.model.robot import PushPoint, RobotModel
+from balance_ros.core.optimization.rollout import RolloutFactory
 
 HEAD = 1.4918
 MODELS_MD_LQR = np.array([[691.0, 156.0, 207.0, 53.0], [119.0, 140.0, 43.0, 28.0]])

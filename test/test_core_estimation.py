@@ -17,20 +17,20 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from balance_ros.core.config import load_optimize_config
-from balance_ros.core.control import control_torque, effort_bounds
-from balance_ros.core.dynamics import Dynamics
-from balance_ros.core.equilibrium import equilibrium
+from balance_ros.core.optimization.config import load_optimize_config
+from balance_ros.core.control.law import control_torque, effort_bounds
+from balance_ros.core.dynamics.rigid import Dynamics
+from balance_ros.core.optimization.equilibrium import equilibrium
 from balance_ros.core.errors import ConfigError
-from balance_ros.core.estimation import (EstimatorSettings, PushEstimator, StampPairer, finite_vector,
+from balance_ros.core.estimation.observer import (EstimatorSettings, PushEstimator, StampPairer, finite_vector,
                                          joint_state_arrays)
-from balance_ros.core.interfaces import PushEstimate, PushWrench
-from balance_ros.core.lqr import lqr_gains
-from balance_ros.core.model import RobotModel
-from balance_ros.core.push import Push, PushKind
-from balance_ros.core.rollout import RolloutFactory
-from balance_ros.core.simulation import Simulation as SimulationEngine
-from balance_ros.core.simulation import SimulatorSettings
+from balance_ros.core.io.interfaces import PushEstimate, PushWrench
+from balance_ros.core.optimization.lqr import lqr_gains
+from balance_ros.core.model.robot import RobotModel
+from balance_ros.core.model.push import Push, PushKind
+from balance_ros.core.optimization.rollout import RolloutFactory
+from balance_ros.core.dynamics.simulation import Simulation as SimulationEngine
+from balance_ros.core.dynamics.simulation import SimulatorSettings
 
 PERIOD, PHYSICS_DT = 0.01, 0.001
 HEAD = 1.4918

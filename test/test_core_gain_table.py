@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from balance_ros.core.errors import TableError
-from balance_ros.core.gain_table import GainTable, TableEntry, load_table
-from balance_ros.core.model import RobotModel
-from balance_ros.core.push import PushKind
+from balance_ros.core.control.gain_table import GainTable, TableEntry, load_table
+from balance_ros.core.model.robot import RobotModel
+from balance_ros.core.model.push import PushKind
 
 JOINTS = ('ankle', 'hip')
 STATES = ('ankle.position', 'hip.position', 'ankle.velocity', 'hip.velocity')
@@ -319,7 +319,7 @@ def test_blend_flag_must_be_boolean(tmp_path: Path) -> None:
     import json
 
     from balance_ros.core.errors import TableError
-    from balance_ros.core.gain_table import load_table
+    from balance_ros.core.control.gain_table import load_table
 
     shipped = Path(__file__).resolve().parent.parent / 'gain_tables' / 'sagittal_impulse.json'
     doc = json.loads(shipped.read_text())

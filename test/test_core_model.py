@@ -1,4 +1,4 @@
-"""The sagittal URDF loaded by balance_ros.core.model against the figures of shared/models.md."""
+"""The sagittal URDF loaded by balance_ros.core.model.robot against the figures of shared/models.md."""
 import hashlib
 from pathlib import Path
 
@@ -7,7 +7,7 @@ import pinocchio as pin
 import pytest
 
 from balance_ros.core.errors import ModelError
-from balance_ros.core.model import RobotModel, load_model
+from balance_ros.core.model.robot import RobotModel, load_model
 
 # shared/models.md, sagittal model (link 1 = both legs, link 2 = pelvis + torso).
 LEGS_MASS = 19.474

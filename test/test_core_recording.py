@@ -1,4 +1,4 @@
-"""Tests of balance_ros.core.recording (no DDS): recorder topics, push scenarios and bags, playback timing."""
+"""Tests of balance_ros.core.io.recording (no DDS): recorder topics, push scenarios and bags, playback timing."""
 
 from __future__ import annotations
 
@@ -13,11 +13,11 @@ import yaml
 from rosbags.rosbag2 import Reader as RosbagsReader
 from rosbags.typesys import Stores, get_typestore
 
-from balance_ros.core.bag_io import BagWriter, serialize
+from balance_ros.core.io.bag_io import BagWriter, serialize
 from balance_ros.core.errors import BagError, ConfigError
-from balance_ros.core.interfaces import DESIRED_STATE, GAINS, JOINT_STATES, PUSH_REQUEST, SUITE_TOPICS, PushWrench
-from balance_ros.core.push import IMPULSE_DURATION, PushKind
-from balance_ros.core.recording import (
+from balance_ros.core.io.interfaces import DESIRED_STATE, GAINS, JOINT_STATES, PUSH_REQUEST, SUITE_TOPICS, PushWrench
+from balance_ros.core.model.push import IMPULSE_DURATION, PushKind
+from balance_ros.core.io.recording import (
     NS,
     PlayerSettings,
     PushPlayback,
@@ -99,7 +99,7 @@ def test_offered_qos_matches_the_suite() -> None:
 
 
 def test_message_class_resolves_types_without_rclpy() -> None:
-    code = ("import sys; from balance_ros.core.recording import message_class as m; "
+    code = ("import sys; from balance_ros.core.io.recording import message_class as m; "
             "c = m('sensor_msgs/msg/JointState'); assert c.__name__ == 'JointState', c; "
             "assert m('rosgraph_msgs/Clock').__module__.startswith('rosgraph_msgs.msg'); "
             "assert 'rclpy' not in sys.modules")

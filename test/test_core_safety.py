@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 from hypothesis import given, settings as hsettings, strategies as st
 
-from balance_ros.core.control import control_torque, effort_bounds
+from balance_ros.core.control.law import control_torque, effort_bounds
 from balance_ros.core.errors import ConfigError, TableError
-from balance_ros.core.gain_table import GainTable, load_table
-from balance_ros.core.interfaces import gain_labels
-from balance_ros.core.model import RobotModel
-from balance_ros.core.safety import (
+from balance_ros.core.control.gain_table import GainTable, load_table
+from balance_ros.core.io.interfaces import gain_labels
+from balance_ros.core.model.robot import RobotModel
+from balance_ros.core.control.safety import (
     DESIRED_REJECTED, FOOT_STALE, GAINS_REJECTED, JOINT_REJECTED, OUT_OF_ORDER, SCHEDULE_LATE, STALE,
     TORQUE_NOT_FINITE, WRENCH_REJECTED, Cleared, ControllerSettings, Output, Problem, SafeController,
     guard_torque, match_gains, match_joint_state, startup_schedule,

@@ -11,15 +11,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from balance_ros.core.config import load_optimize_config
-from balance_ros.core.equilibrium import equilibrium
-from balance_ros.core.evaluation import Verdict, judge
-from balance_ros.core.gain_table import GainTable, load_table
-from balance_ros.core.lqr import lqr_gains
-from balance_ros.core.model import RobotModel
-from balance_ros.core.optimize import gain_bounds
-from balance_ros.core.push import Push, PushKind, force_profile
-from balance_ros.core.rollout import RolloutFactory
+from balance_ros.core.optimization.config import load_optimize_config
+from balance_ros.core.optimization.equilibrium import equilibrium
+from balance_ros.core.optimization.evaluation import Verdict, judge
+from balance_ros.core.control.gain_table import GainTable, load_table
+from balance_ros.core.optimization.lqr import lqr_gains
+from balance_ros.core.model.robot import RobotModel
+from balance_ros.core.optimization.optimize import gain_bounds
+from balance_ros.core.model.push import Push, PushKind, force_profile
+from balance_ros.core.optimization.rollout import RolloutFactory
 
 FORWARD, BACKWARD = 0.0, np.pi
 KINDS = (PushKind.IMPULSE, PushKind.CONSTANT)
@@ -187,7 +187,7 @@ def test_size_zero_entry_copies_first_size(tables: dict[PushKind, GainTable], ki
 def test_shipped_tables_come_from_the_shipped_config(repo_root: Path) -> None:
     """The tables record the checksum of the config that made them (regenerate after editing it),
     and the constant table the checksum of the impulse table it starts from (if it does)."""
-    from balance_ros.core.model import file_checksum
+    from balance_ros.core.model.robot import file_checksum
 
     config = repo_root / 'config' / 'optimize_sagittal.yaml'
     impulse = repo_root / 'gain_tables' / 'sagittal_impulse.json'

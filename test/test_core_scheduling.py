@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 
 from balance_ros.core.errors import ConfigError, TableError
-from balance_ros.core.gain_table import GainTable, load_table
-from balance_ros.core.interfaces import PushEstimate
-from balance_ros.core.model import RobotModel
-from balance_ros.core.push import PushKind
-from balance_ros.core.scheduling import GainScheduler, Schedule, SchedulerSettings
+from balance_ros.core.control.gain_table import GainTable, load_table
+from balance_ros.core.io.interfaces import PushEstimate
+from balance_ros.core.model.robot import RobotModel
+from balance_ros.core.model.push import PushKind
+from balance_ros.core.control.scheduling import GainScheduler, Schedule, SchedulerSettings
 
 REST = SchedulerSettings().rest_height
 

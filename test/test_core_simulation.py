@@ -9,15 +9,15 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from balance_ros.core.config import load_optimize_config
-from balance_ros.core.dynamics import Dynamics
+from balance_ros.core.optimization.config import load_optimize_config
+from balance_ros.core.dynamics.rigid import Dynamics
 from balance_ros.core.errors import ConfigError
-from balance_ros.core.interfaces import PushWrench
-from balance_ros.core.model import RobotModel
-from balance_ros.core.push import Push, PushKind, force_profile
-from balance_ros.core.rollout import RolloutFactory
-from balance_ros.core.joints import JointOrder
-from balance_ros.core.simulation import (
+from balance_ros.core.io.interfaces import PushWrench
+from balance_ros.core.model.robot import RobotModel
+from balance_ros.core.model.push import Push, PushKind, force_profile
+from balance_ros.core.optimization.rollout import RolloutFactory
+from balance_ros.core.model.joints import JointOrder
+from balance_ros.core.dynamics.simulation import (
     LoopStatistics, RequestOutcome, Sample, Simulation, SimulatorSettings,
 )
 

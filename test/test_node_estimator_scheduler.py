@@ -30,12 +30,12 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, Header, MultiArrayDimension
 
-from balance_ros.core import interfaces
+from balance_ros.core.io import interfaces
 from balance_ros.core.errors import BalanceError
-from balance_ros.core.gain_table import GainTable, load_table
-from balance_ros.core.interfaces import PushEstimate
-from balance_ros.core.model import RobotModel
-from balance_ros.core.push import Push, PushKind
+from balance_ros.core.control.gain_table import GainTable, load_table
+from balance_ros.core.io.interfaces import PushEstimate
+from balance_ros.core.model.robot import RobotModel
+from balance_ros.core.model.push import Push, PushKind
 from balance_ros.nodes.common import LATCHED, RELIABLE
 from test_core_estimation import Sample, Simulation, estimate_all
 

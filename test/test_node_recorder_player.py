@@ -26,9 +26,9 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from balance_ros.core.bag_io import BagReader, BagWriter
-from balance_ros.core.interfaces import CLOCK, EFFORT_COMMANDS, GAINS, JOINT_STATES, PUSH_REQUEST, SUITE_TOPICS
-from balance_ros.core.recording import NS, load_push_schedule, ns_to_stamp, stamp_to_ns, to_ns
+from balance_ros.core.io.bag_io import BagReader, BagWriter
+from balance_ros.core.io.interfaces import CLOCK, EFFORT_COMMANDS, GAINS, JOINT_STATES, PUSH_REQUEST, SUITE_TOPICS
+from balance_ros.core.io.recording import NS, load_push_schedule, ns_to_stamp, stamp_to_ns, to_ns
 from balance_ros.nodes.common import RELIABLE
 from balance_ros.nodes.recorder import Recorder
 

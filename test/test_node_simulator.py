@@ -24,12 +24,12 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from balance_ros.core import interfaces
-from balance_ros.core.config import load_optimize_config
-from balance_ros.core.lqr import lqr_gains
-from balance_ros.core.model import RobotModel
-from balance_ros.core.rollout import RolloutFactory
-from balance_ros.core.joints import JointOrder
+from balance_ros.core.io import interfaces
+from balance_ros.core.optimization.config import load_optimize_config
+from balance_ros.core.optimization.lqr import lqr_gains
+from balance_ros.core.model.robot import RobotModel
+from balance_ros.core.optimization.rollout import RolloutFactory
+from balance_ros.core.model.joints import JointOrder
 from balance_ros.nodes.common import ERROR, OK, RELIABLE, WARN
 
 JOINTS = ('hip', 'ankle')

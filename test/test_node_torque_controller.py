@@ -27,13 +27,13 @@ from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from balance_ros.core.control import control_torque, effort_bounds
-from balance_ros.core.gain_table import load_table
-from balance_ros.core.interfaces import (
+from balance_ros.core.control.law import control_torque, effort_bounds
+from balance_ros.core.control.gain_table import load_table
+from balance_ros.core.io.interfaces import (
     DESIRED_STATE, DIAGNOSTICS, EFFORT_COMMANDS, FOOT_WRENCH, GAINS, JOINT_STATES, gain_labels,
 )
-from balance_ros.core.model import RobotModel
-from balance_ros.core.safety import (
+from balance_ros.core.model.robot import RobotModel
+from balance_ros.core.control.safety import (
     DESIRED_REJECTED, FOOT_STALE, GAINS_REJECTED, JOINT_REJECTED, OUT_OF_ORDER, SCHEDULE_LATE, STALE,
     WRENCH_REJECTED,
 )

@@ -9,8 +9,8 @@ from pathlib import Path
 import pytest
 from rosbags.rosbag2 import Reader
 
-from balance_ros.core import interfaces
-from balance_ros.core.recording import load_push_schedule
+from balance_ros.core.io import interfaces
+from balance_ros.core.io.recording import load_push_schedule
 from balance_ros.tools.demo import REPO, run_scenario
 
 BAGS = ("impulse_series", "constant_series", "mixed_sequence")
@@ -63,9 +63,9 @@ def test_suite_matches_the_core_chain(scenario: tuple) -> None:
     same bag offline (time zero where the player put it) gives the same joint trajectory."""
     import numpy as np
 
-    from balance_ros.core.closed_loop import replay_bag
-    from balance_ros.core.gain_table import load_table
-    from balance_ros.core.model import load_model
+    from balance_ros.core.control.closed_loop import replay_bag
+    from balance_ros.core.control.gain_table import load_table
+    from balance_ros.core.model.robot import load_model
 
     name, _, run, summary, _ = scenario
     model = load_model(REPO / "urdf" / "sagittal.urdf")

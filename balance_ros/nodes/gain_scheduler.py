@@ -19,12 +19,12 @@ from rclpy.time import Time
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from balance_ros.core import interfaces
+from balance_ros.core.io import interfaces
 from balance_ros.core.errors import BalanceError, ConfigError
-from balance_ros.core.gain_table import load_table
-from balance_ros.core.interfaces import PushEstimate
-from balance_ros.core.model import load_model
-from balance_ros.core.scheduling import GainScheduler, Schedule, SchedulerSettings
+from balance_ros.core.control.gain_table import load_table
+from balance_ros.core.io.interfaces import PushEstimate
+from balance_ros.core.model.robot import load_model
+from balance_ros.core.control.scheduling import GainScheduler, Schedule, SchedulerSettings
 from balance_ros.nodes.common import LATCHED, RELIABLE, WARN, Diagnostics, read_settings, resolve_path, run
 
 

@@ -19,10 +19,10 @@ from rclpy.time import Time
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from balance_ros.core import interfaces
+from balance_ros.core.io import interfaces
 from balance_ros.core.errors import BalanceError
-from balance_ros.core.estimation import EstimatorSettings, PushEstimator, StampPairer, joint_state_arrays
-from balance_ros.core.model import load_model
+from balance_ros.core.estimation.observer import EstimatorSettings, PushEstimator, StampPairer, joint_state_arrays
+from balance_ros.core.model.robot import load_model
 from balance_ros.nodes.common import RELIABLE, WARN, Diagnostics, read_settings, resolve_path, run
 
 STATE, WRENCH = 0, 1

@@ -21,8 +21,8 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 
-from balance_ros.core.interfaces import CLOCK
-from balance_ros.core.recording import (
+from balance_ros.core.io.interfaces import CLOCK
+from balance_ros.core.io.recording import (
     PlayerSettings,
     PushPlayback,
     PushRequest,

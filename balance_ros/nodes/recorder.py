@@ -16,9 +16,9 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.subscription import Subscription
 
-from balance_ros.core.bag_io import BagWriter, QosProfile
+from balance_ros.core.io.bag_io import BagWriter, QosProfile
 from balance_ros.core.errors import BagError
-from balance_ros.core.recording import RecorderSettings, message_class, offered_qos
+from balance_ros.core.io.recording import RecorderSettings, message_class, offered_qos
 from balance_ros.nodes.common import ERROR, Diagnostics, read_settings, run
 
 RECORD_DEPTH = 1000

@@ -47,10 +47,10 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from balance_ros.core import interfaces
+from balance_ros.core.io import interfaces
 from balance_ros.core.errors import ConfigError
-from balance_ros.core.model import load_model
-from balance_ros.core.simulation import LoopStatistics, Sample, Simulation, SimulatorSettings
+from balance_ros.core.model.robot import load_model
+from balance_ros.core.dynamics.simulation import LoopStatistics, Sample, Simulation, SimulatorSettings
 from balance_ros.nodes.common import ERROR, OK, RELIABLE, WARN, Diagnostics, read_settings, resolve_path, run
 
 LOOP_STATUS = "simulator/loop"

@@ -3,7 +3,7 @@
 Subscribes /joint_states, /foot/wrench (reliable), /gain_scheduler/gains and
 /gain_scheduler/desired_state (latched); publishes /effort_controller/commands in the order
 of the ``joints`` parameter.  Validation, lockstep pairing, fallback and the torque guard
-live in :mod:`balance_ros.core.safety` (its docstring lists the documented behaviours); this
+live in :mod:`balance_ros.core.control.safety` (its docstring lists the documented behaviours); this
 node converts messages, feeds the core, publishes its commands and reports its problems on
 /diagnostics once per episode.  A steady-clock timer at the control period drives the
 schedule timeout (wall time) and stale detection (the ROS clock: sim time under
@@ -21,10 +21,10 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from balance_ros.core.gain_table import load_table
-from balance_ros.core.interfaces import DESIRED_STATE, EFFORT_COMMANDS, FOOT_WRENCH, GAINS, JOINT_STATES
-from balance_ros.core.model import load_model
-from balance_ros.core.safety import ControllerSettings, Output, Problem, SafeController, startup_schedule
+from balance_ros.core.control.gain_table import load_table
+from balance_ros.core.io.interfaces import DESIRED_STATE, EFFORT_COMMANDS, FOOT_WRENCH, GAINS, JOINT_STATES
+from balance_ros.core.model.robot import load_model
+from balance_ros.core.control.safety import ControllerSettings, Output, Problem, SafeController, startup_schedule
 from balance_ros.nodes.common import ERROR, LATCHED, RELIABLE, WARN, Diagnostics, read_settings, resolve_path, run
 
 

@@ -20,10 +20,10 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from balance_ros.core import interfaces
+from balance_ros.core.io import interfaces
 from balance_ros.core.errors import BalanceError
-from balance_ros.core.model import load_model
-from balance_ros.core.run_analysis import RunRecord, RunSummary, read_run, summarize
+from balance_ros.core.model.robot import load_model
+from balance_ros.core.io.run_analysis import RunRecord, RunSummary, read_run, summarize
 
 REPO = Path(__file__).resolve().parents[2]
 SCHEDULING_NODES = ("push_estimator", "gain_scheduler")

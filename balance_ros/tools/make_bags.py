@@ -11,7 +11,7 @@ import sys
 from pathlib import Path
 
 from balance_ros.core.errors import BalanceError
-from balance_ros.core.recording import load_scenarios, write_scenario_bag
+from balance_ros.core.io.recording import load_scenarios, write_scenario_bag
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -23,14 +23,14 @@ import pinocchio
 import scipy
 from tqdm import tqdm
 
-from balance_ros.core.config import OptimizeConfig, TableSpec, load_optimize_config
+from balance_ros.core.optimization.config import OptimizeConfig, TableSpec, load_optimize_config
 from balance_ros.core.errors import BalanceError
-from balance_ros.core.gain_table import GainTable, TableEntry, load_table
-from balance_ros.core.lqr import lqr_gains
-from balance_ros.core.model import file_checksum
-from balance_ros.core.optimize import gain_bounds, optimize_series, repair_height_blends
-from balance_ros.core.push import IMPULSE_DURATION, Push, PushKind
-from balance_ros.core.rollout import RolloutFactory
+from balance_ros.core.control.gain_table import GainTable, TableEntry, load_table
+from balance_ros.core.optimization.lqr import lqr_gains
+from balance_ros.core.model.robot import file_checksum
+from balance_ros.core.optimization.optimize import gain_bounds, optimize_series, repair_height_blends
+from balance_ros.core.model.push import IMPULSE_DURATION, Push, PushKind
+from balance_ros.core.optimization.rollout import RolloutFactory
 
 BOUND_REASON = (
     "|K| <= gain_bound_factor x the upright LQR's largest gain of the same torque row and "

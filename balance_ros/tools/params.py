@@ -15,12 +15,12 @@ from typing import Any
 
 import yaml
 
-from balance_ros.core.estimation import EstimatorSettings
-from balance_ros.core.recording import PlayerSettings, RecorderSettings
-from balance_ros.core.safety import ControllerSettings
-from balance_ros.core.scheduling import SchedulerSettings
+from balance_ros.core.estimation.observer import EstimatorSettings
+from balance_ros.core.io.recording import PlayerSettings, RecorderSettings
+from balance_ros.core.control.safety import ControllerSettings
+from balance_ros.core.control.scheduling import SchedulerSettings
 from balance_ros.core.settings import RobotSettings
-from balance_ros.core.simulation import SimulatorSettings
+from balance_ros.core.dynamics.simulation import SimulatorSettings
 
 NODE_SETTINGS: dict[str, type] = {
     "simulator": SimulatorSettings,

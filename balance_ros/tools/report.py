@@ -18,12 +18,12 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.ticker import FuncFormatter
 
-from balance_ros.core.benchmark import CRITERIA, Bench, case_limits, load_bench, run_push
+from balance_ros.core.optimization.benchmark import CRITERIA, Bench, case_limits, load_bench, run_push
 from balance_ros.core.errors import BalanceError
-from balance_ros.core.evaluation import judge
-from balance_ros.core.gain_table import GainTable
-from balance_ros.core.model import RobotModel
-from balance_ros.core.push import Push, PushKind
+from balance_ros.core.optimization.evaluation import judge
+from balance_ros.core.control.gain_table import GainTable
+from balance_ros.core.model.robot import RobotModel
+from balance_ros.core.model.push import Push, PushKind
 
 IMPULSE_SIZES = (2.5, 5.0, 8.0, 10.0, 11.0)
 """Impulses (N·s) of paper Fig. 3."""

@@ -54,12 +54,12 @@ from typing import Any
 
 import numpy as np
 
-from balance_ros.core.control import control_torque, effort_bounds
+from balance_ros.core.control.law import control_torque, effort_bounds
 from balance_ros.core.errors import ConfigError, TableError
-from balance_ros.core.gain_table import GainTable
-from balance_ros.core.interfaces import parse_gain_labels
-from balance_ros.core.joints import name_indices
-from balance_ros.core.model import RobotModel
+from balance_ros.core.control.gain_table import GainTable
+from balance_ros.core.io.interfaces import parse_gain_labels
+from balance_ros.core.model.joints import name_indices
+from balance_ros.core.model.robot import RobotModel
 from balance_ros.core.settings import RobotSettings, positive, require, setting
 
 JOINT_REJECTED = "joint state rejected"

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from balance_ros.core.errors import ConfigError
-from balance_ros.core.push import PushKind
+from balance_ros.core.model.push import PushKind
 
 CLOCK = "/clock"
 JOINT_STATES = "/joint_states"

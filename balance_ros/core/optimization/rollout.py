@@ -15,9 +15,9 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from balance_ros.core.control import control_torque, effort_bounds
-from balance_ros.core.model import PushPoint, RobotModel
-from balance_ros.core.symbolic import SymbolicModel
+from balance_ros.core.control.law import control_torque, effort_bounds
+from balance_ros.core.model.robot import PushPoint, RobotModel
+from balance_ros.core.dynamics.symbolic import SymbolicModel
 
 FOOT_CHECKS = ("lift_off", "slip", "cop_x", "cop_y")
 """Names of the physical-foot margins, in the order rollouts report them."""

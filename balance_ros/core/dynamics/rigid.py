@@ -1,6 +1,6 @@
 """Numerical dynamics through Pinocchio: forward dynamics, ground reaction, integration.
 
-This is the simulator's physics.  The optimiser uses :mod:`balance_ros.core.symbolic`, a
+This is the simulator's physics.  The optimiser uses :mod:`balance_ros.core.dynamics.symbolic`, a
 CasADi transcription of the same Pinocchio model that tests check against this module.
 """
 
@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from balance_ros.core.model import FootLimits, PushPoint, RobotModel
+from balance_ros.core.model.robot import FootLimits, PushPoint, RobotModel
 
 
 @dataclass(frozen=True)

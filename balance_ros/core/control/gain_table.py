@@ -17,8 +17,8 @@ from typing import Any
 import numpy as np
 
 from balance_ros.core.errors import TableError
-from balance_ros.core.model import RobotModel
-from balance_ros.core.push import PushKind
+from balance_ros.core.model.robot import RobotModel
+from balance_ros.core.model.push import PushKind
 
 FORMAT = "balance_ros.gain_table"
 VERSION = 1

@@ -34,11 +34,11 @@ import numpy as np
 import pinocchio as pin
 
 from balance_ros.core.errors import ConfigError
-from balance_ros.core.interfaces import PushEstimate
-from balance_ros.core.model import GRAVITY, RobotModel
-from balance_ros.core.push import IMPULSE_DURATION, PushKind
-from balance_ros.core.joints import name_indices
-from balance_ros.core.safety import match_joint_state
+from balance_ros.core.io.interfaces import PushEstimate
+from balance_ros.core.model.robot import GRAVITY, RobotModel
+from balance_ros.core.model.push import IMPULSE_DURATION, PushKind
+from balance_ros.core.model.joints import name_indices
+from balance_ros.core.control.safety import match_joint_state
 from balance_ros.core.settings import RobotSettings, positive, require, setting
 
 STAMP_RESOLUTION = 1e-9

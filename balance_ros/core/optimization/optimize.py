@@ -23,13 +23,13 @@ from dataclasses import dataclass, replace
 import numpy as np
 import scipy.optimize
 
-from balance_ros.core.equilibrium import equilibrium
-from balance_ros.core.evaluation import Verdict, judge
-from balance_ros.core.gain_table import TableEntry
-from balance_ros.core.lqr import lqr_gains
-from balance_ros.core.model import PushPoint
-from balance_ros.core.push import Push, PushKind, force_profile
-from balance_ros.core.rollout import RolloutFactory
+from balance_ros.core.optimization.equilibrium import equilibrium
+from balance_ros.core.optimization.evaluation import Verdict, judge
+from balance_ros.core.control.gain_table import TableEntry
+from balance_ros.core.optimization.lqr import lqr_gains
+from balance_ros.core.model.robot import PushPoint
+from balance_ros.core.model.push import Push, PushKind, force_profile
+from balance_ros.core.optimization.rollout import RolloutFactory
 
 
 @dataclass(frozen=True)

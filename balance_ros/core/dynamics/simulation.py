@@ -1,7 +1,7 @@
 """The simulator's engine (ROS-free): Pinocchio physics under a held command and scheduled pushes.
 
 The engine integrates the model with :meth:`Dynamics.step` (semi-implicit Euler, the same
-physics as :mod:`balance_ros.core.rollout`) at ``physics_dt``, holding the last command.
+physics as :mod:`balance_ros.core.optimization.rollout`) at ``physics_dt``, holding the last command.
 Pushes arrive as wrenches with the sim time they apply from (docs/nodes.md): each is applied
 exactly at its stamp, at physics-step resolution (from the first physics step that starts at
 or after the stamp), and held until the next one.
@@ -23,11 +23,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from balance_ros.core.dynamics import Dynamics, GroundReaction
+from balance_ros.core.dynamics.rigid import Dynamics, GroundReaction
 from balance_ros.core.errors import BalanceError, ConfigError
-from balance_ros.core.interfaces import PushWrench
-from balance_ros.core.joints import JointOrder
-from balance_ros.core.model import PushPoint, RobotModel
+from balance_ros.core.io.interfaces import PushWrench
+from balance_ros.core.model.joints import JointOrder
+from balance_ros.core.model.robot import PushPoint, RobotModel
 from balance_ros.core.settings import RobotSettings, positive, require, setting
 
 MODES = ("lockstep", "realtime")

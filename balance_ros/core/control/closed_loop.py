@@ -14,14 +14,14 @@ from pathlib import Path
 
 import numpy as np
 
-from balance_ros.core.control import control_torque, effort_bounds
-from balance_ros.core.estimation import EstimatorSettings, PushEstimator
-from balance_ros.core.evaluation import SETTLE_DRIFT, SETTLE_VELOCITY, SETTLE_WINDOW
-from balance_ros.core.gain_table import GainTable
-from balance_ros.core.model import RobotModel
-from balance_ros.core.recording import PushRequest, load_push_schedule
-from balance_ros.core.scheduling import GainScheduler, SchedulerSettings
-from balance_ros.core.simulation import Simulation, SimulatorSettings
+from balance_ros.core.control.law import control_torque, effort_bounds
+from balance_ros.core.estimation.observer import EstimatorSettings, PushEstimator
+from balance_ros.core.optimization.evaluation import SETTLE_DRIFT, SETTLE_VELOCITY, SETTLE_WINDOW
+from balance_ros.core.control.gain_table import GainTable
+from balance_ros.core.model.robot import RobotModel
+from balance_ros.core.io.recording import PushRequest, load_push_schedule
+from balance_ros.core.control.scheduling import GainScheduler, SchedulerSettings
+from balance_ros.core.dynamics.simulation import Simulation, SimulatorSettings
 
 
 @dataclass(frozen=True)

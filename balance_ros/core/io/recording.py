@@ -18,7 +18,7 @@ from typing import Any
 
 import yaml
 
-from balance_ros.core.bag_io import (
+from balance_ros.core.io.bag_io import (
     BagReader,
     BagWriter,
     QosProfile,
@@ -28,8 +28,8 @@ from balance_ros.core.bag_io import (
     serialize,
 )
 from balance_ros.core.errors import BagError, BalanceError, ConfigError
-from balance_ros.core.interfaces import DESIRED_STATE, GAINS, PUSH_REQUEST, SUITE_TOPICS, PushWrench
-from balance_ros.core.push import IMPULSE_DURATION, Push, PushKind
+from balance_ros.core.io.interfaces import DESIRED_STATE, GAINS, PUSH_REQUEST, SUITE_TOPICS, PushWrench
+from balance_ros.core.model.push import IMPULSE_DURATION, Push, PushKind
 from balance_ros.core.settings import positive, require, setting
 
 WRENCH_STAMPED = SUITE_TOPICS[PUSH_REQUEST]
@@ -382,7 +382,7 @@ def _head_height(path: Path, raw: Any) -> float:
         raise ConfigError(f"{path}: model must be a mapping with 'urdf' (relative to the file) "
                           "and optionally 'push_frame'")
     # Imported here: the model needs Pinocchio, which the nodes using this module never do.
-    from balance_ros.core.model import load_model
+    from balance_ros.core.model.robot import load_model
 
     try:
         model = load_model((path.parent / raw["urdf"]).resolve(), str(raw.get("push_frame", "head")))

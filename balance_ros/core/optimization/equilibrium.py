@@ -8,8 +8,8 @@ import casadi as ca
 import numpy as np
 
 from balance_ros.core.errors import EquilibriumError
-from balance_ros.core.model import PushPoint, RobotModel
-from balance_ros.core.symbolic import SymbolicModel
+from balance_ros.core.model.robot import PushPoint, RobotModel
+from balance_ros.core.dynamics.symbolic import SymbolicModel
 
 
 @functools.cache

@@ -17,10 +17,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from balance_ros.core.errors import ConfigError, TableError
-from balance_ros.core.gain_table import GainTable
-from balance_ros.core.interfaces import PushEstimate
-from balance_ros.core.model import RobotModel
-from balance_ros.core.push import PushKind
+from balance_ros.core.control.gain_table import GainTable
+from balance_ros.core.io.interfaces import PushEstimate
+from balance_ros.core.model.robot import RobotModel
+from balance_ros.core.model.push import PushKind
 from balance_ros.core.settings import RobotSettings, require, setting
 
 

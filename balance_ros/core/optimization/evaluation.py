@@ -6,8 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from balance_ros.core.model import RobotModel
-from balance_ros.core.rollout import FOOT_CHECKS, Trajectory
+from balance_ros.core.model.robot import RobotModel
+from balance_ros.core.optimization.rollout import FOOT_CHECKS, Trajectory
 
 
 @dataclass(frozen=True)

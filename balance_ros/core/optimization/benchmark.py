@@ -24,18 +24,18 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from balance_ros.core.closed_loop import run_closed_loop
-from balance_ros.core.config import load_optimize_config
-from balance_ros.core.equilibrium import equilibrium
+from balance_ros.core.control.closed_loop import run_closed_loop
+from balance_ros.core.optimization.config import load_optimize_config
+from balance_ros.core.optimization.equilibrium import equilibrium
 from balance_ros.core.errors import EquilibriumError, TableError
-from balance_ros.core.evaluation import judge
-from balance_ros.core.gain_table import GainTable, load_table
-from balance_ros.core.lqr import lqr_gains
-from balance_ros.core.model import RobotModel
-from balance_ros.core.interfaces import PushWrench
-from balance_ros.core.push import Push, PushKind, force_profile
-from balance_ros.core.recording import PushRequest
-from balance_ros.core.rollout import RolloutFactory, Trajectory
+from balance_ros.core.optimization.evaluation import judge
+from balance_ros.core.control.gain_table import GainTable, load_table
+from balance_ros.core.optimization.lqr import lqr_gains
+from balance_ros.core.model.robot import RobotModel
+from balance_ros.core.io.interfaces import PushWrench
+from balance_ros.core.model.push import Push, PushKind, force_profile
+from balance_ros.core.io.recording import PushRequest
+from balance_ros.core.optimization.rollout import RolloutFactory, Trajectory
 
 SETTLE_HORIZON = 6.0
 """Rollout length (s) of the benchmark, long enough to judge that the robot came to rest."""

@@ -6,8 +6,8 @@ import casadi as ca
 import numpy as np
 import scipy.linalg
 
-from balance_ros.core.model import PushPoint
-from balance_ros.core.rollout import RolloutFactory
+from balance_ros.core.model.robot import PushPoint
+from balance_ros.core.optimization.rollout import RolloutFactory
 
 
 def linearize(

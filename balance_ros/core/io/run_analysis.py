@@ -13,11 +13,11 @@ from pathlib import Path
 
 import numpy as np
 
-from balance_ros.core import interfaces
-from balance_ros.core.bag_io import BagReader, deserialize
+from balance_ros.core.io import interfaces
+from balance_ros.core.io.bag_io import BagReader, deserialize
 from balance_ros.core.errors import BagError
-from balance_ros.core.model import RobotModel
-from balance_ros.core.push import IMPULSE_DURATION
+from balance_ros.core.model.robot import RobotModel
+from balance_ros.core.model.push import IMPULSE_DURATION
 
 DETECTION_FORCE = 5.0
 """True push force (N) above which a push counts as started, for the detection delay."""

@@ -15,7 +15,7 @@ import numpy as np
 import pinocchio as pin
 
 from balance_ros.core.errors import ModelError
-from balance_ros.core.model import GRAVITY, RobotModel
+from balance_ros.core.model.robot import GRAVITY, RobotModel
 
 
 @dataclass(frozen=True)

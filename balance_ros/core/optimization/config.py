@@ -14,10 +14,10 @@ import numpy as np
 import yaml
 
 from balance_ros.core.errors import ConfigError
-from balance_ros.core.model import RobotModel, load_model
-from balance_ros.core.optimize import OptimizerSettings
-from balance_ros.core.push import PushKind
-from balance_ros.core.rollout import RolloutSettings
+from balance_ros.core.model.robot import RobotModel, load_model
+from balance_ros.core.optimization.optimize import OptimizerSettings
+from balance_ros.core.model.push import PushKind
+from balance_ros.core.optimization.rollout import RolloutSettings
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,1 @@
+"""Physics: rigid-body and contact dynamics, their CasADi transcription, the simulator engine."""

@@ -1,0 +1,1 @@
+"""Push estimation from joint states and foot wrenches."""

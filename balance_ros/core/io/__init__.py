@@ -1,0 +1,1 @@
+"""Input and output: message packing, rosbag2 bags, run recording and analysis."""

@@ -1,0 +1,1 @@
+"""Robot models, their contacts, joint orders and pushes."""

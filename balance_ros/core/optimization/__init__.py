@@ -1,0 +1,1 @@
+"""Offline optimisation: rollouts with gradients, equilibria, LQR, gain optimisation, benchmarks."""
