@@ -1,0 +1,225 @@
+"""Contact dynamics: a robot on its feet, with lift-off and touchdown (Pinocchio).
+
+Each foot on the ground is a 6-D weld of its frame to its ground placement (its *anchor*), a
+``RigidConstraintModel`` solved by ``constraintDynamics`` with Baumgarte stabilisation and a
+small proximal damping (``mu``): the welds of a planar model are rank deficient (12 rows of
+rank 6 for two feet), which the proximal iterations resolve to the least-norm contact forces,
+where ``mu = 0`` gives NaN.  ``constraintDynamics`` takes no external force, so the push
+enters as J_pᵀ f in the generalised force, beside the efforts and the passive spring-dampers.
+
+A unilateral foot leaves the ground when its normal force would turn negative: the most
+negative one is dropped from the phase and the dynamics solved again.  A foot off the ground
+lands when its sole centre comes down to the ground: a rigid, inelastic impact
+(``impulseDynamics`` with every foot of the new phase) sets the velocity, and the foot is
+anchored where it landed, levelled on the ground (a flat-foot landing: the sole's edges may dip
+while the foot is in the air; tipping about an edge is not modelled, the physical criterion's
+centre-of-pressure check says when a real foot would have tipped).  Positions are integrated on the configuration
+manifold (``pin.integrate``); physics is semi-implicit Euler.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+import pinocchio as pin
+
+from balance_ros.core.dynamics.rigid import GroundReaction
+from balance_ros.core.model.contact_robot import ContactRobot, Phase
+from balance_ros.core.model.robot import PushPoint
+
+PROXIMAL_MU = 1e-8
+"""Proximal damping of the contact solver (at least 1e-8: mu = 0 gives NaN on a planar weld)."""
+PROXIMAL_ACCURACY = 1e-12
+PROXIMAL_ITERATIONS = 20
+BAUMGARTE_KP = 400.0
+"""Baumgarte stiffness (1/s²) pulling a foot back onto its anchor."""
+BAUMGARTE_KD = 40.0
+"""Baumgarte damping (1/s): critically damped with BAUMGARTE_KP."""
+
+
+@dataclass(frozen=True)
+class ContactState:
+    """Full state: configuration (nq,), velocity (nv,), the feet on the ground and their anchors.
+
+    ``anchors`` maps each foot of ``phase`` to its ground placement (the weld's target).
+    """
+
+    q: np.ndarray
+    v: np.ndarray
+    phase: Phase
+    anchors: tuple[tuple[str, pin.SE3], ...]
+
+    def anchor(self, name: str) -> pin.SE3:
+        """The ground placement of a foot on the ground."""
+        return dict(self.anchors)[name]
+
+
+@dataclass(frozen=True)
+class StepResult:
+    """One physics step: the next state, the acceleration used, every foot's ground reaction
+    (zero off the ground; the wrench in the foot frame about the sole centre) and the contact
+    events of the step (``'lift_off:<foot>'``, ``'touchdown:<foot>'``)."""
+
+    state: ContactState
+    acceleration: np.ndarray
+    reactions: dict[str, GroundReaction]
+    events: tuple[str, ...]
+
+
+def _flat_on_ground(placement: pin.SE3) -> pin.SE3:
+    """A placement moved onto the ground plane (z = 0) and levelled, keeping x, y and yaw."""
+    x_axis = placement.rotation[:, 0]
+    yaw = float(np.arctan2(x_axis[1], x_axis[0]))
+    translation = placement.translation.copy()
+    translation[2] = 0.0
+    return pin.SE3(pin.utils.rotate("z", yaw), translation)
+
+
+class ContactDynamics:
+    """Constrained forward dynamics, impacts and ground reactions of a :class:`ContactRobot`."""
+
+    def __init__(self, robot: ContactRobot) -> None:
+        self.robot = robot
+        self._model = robot.pin_model
+        self._data = self._model.createData()
+        self._prox = pin.ProximalSettings(PROXIMAL_ACCURACY, PROXIMAL_MU, PROXIMAL_ITERATIONS)
+        self._constraints: dict[tuple, tuple[pin.StdVec_RigidConstraintModel, pin.StdVec_RigidConstraintData]] = {}
+
+    # --- states -------------------------------------------------------------------------------
+    def standing_state(self, joint_positions: np.ndarray | None = None) -> ContactState:
+        """Every foot on the ground where it stands at these joint positions (default upright), at rest.
+
+        The base is placed so that the push contact's sole lies flat on the ground at its upright
+        place; the other feet are anchored where they then are.
+        """
+        robot = self.robot
+        q = robot.q_neutral if joint_positions is None else robot.full_configuration(joint_positions)
+        anchors = tuple((c.name, self.foot_placement(q, c.name)) for c in robot.contacts)
+        return ContactState(q.copy(), np.zeros(robot.nv), robot.all_contacts, anchors)
+
+    def foot_placement(self, q: np.ndarray, name: str) -> pin.SE3:
+        """World placement of a foot's frame at configuration q."""
+        pin.framesForwardKinematics(self._model, self._data, q)
+        return pin.SE3(self._data.oMf[self.robot.contact(name).frame_id])
+
+    # --- forces -------------------------------------------------------------------------------
+    def push_torque(self, q: np.ndarray, force_world: np.ndarray, point: PushPoint | None) -> np.ndarray:
+        """Generalised force (nv,) of a world force (3,) at a body point: J_pᵀ f."""
+        if point is None or not np.any(force_world):
+            return np.zeros(self.robot.nv)
+        pin.computeJointJacobians(self._model, self._data, q)
+        jac = pin.getJointJacobian(self._model, self._data, point.joint_id, pin.LOCAL_WORLD_ALIGNED)
+        lever = self._data.oMi[point.joint_id].rotation @ point.local_point
+        return jac[:3].T @ force_world + jac[3:].T @ np.cross(lever, force_world)
+
+    def generalized_force(
+        self, q: np.ndarray, v: np.ndarray, efforts: np.ndarray, force_world: np.ndarray, point: PushPoint | None,
+    ) -> np.ndarray:
+        """Efforts (nu,) on the controlled joints, the springs' and dampers' forces and the push (nv,)."""
+        tau = self.robot.actuation(efforts + self.robot.passive_efforts(q, v))
+        return tau + self.push_torque(q, force_world, point)
+
+    # --- dynamics -----------------------------------------------------------------------------
+    def _phase_constraints(self, phase: Phase, anchors: tuple[tuple[str, pin.SE3], ...]) -> tuple:
+        key = tuple((name, placement.homogeneous.tobytes()) for name, placement in anchors if name in phase)
+        if key not in self._constraints:
+            if len(self._constraints) > 64:
+                self._constraints.clear()
+            models = []
+            for name, placement in anchors:
+                if name not in phase:
+                    continue
+                contact = self.robot.contact(name)
+                cm = pin.RigidConstraintModel(pin.ContactType.CONTACT_6D, self._model, contact.joint_id,
+                                              contact.placement, 0, placement, pin.LOCAL)
+                cm.name = name
+                cm.setBaumgarteCorrectorParameters(pin.BaumgarteCorrectorParameters(BAUMGARTE_KP, BAUMGARTE_KD))
+                models.append(cm)
+            cms = pin.StdVec_RigidConstraintModel(models)
+            cds = pin.StdVec_RigidConstraintData([cm.createData() for cm in cms])
+            pin.initConstraintDynamics(self._model, self._data, cms, cds)
+            self._constraints[key] = (cms, cds)
+        return self._constraints[key]
+
+    def solve(self, state: ContactState, tau: np.ndarray) -> tuple[np.ndarray, ContactState, dict[str, np.ndarray]]:
+        """Accelerations (nv,) under generalised force tau, with unilateral feet released.
+
+        Returns the acceleration, the state with its phase after any lift-off, and the contact
+        wrench (6,: force, moment; foot frame, about the sole centre) of every foot in that phase.
+        """
+        while True:
+            if not state.phase:
+                return np.array(pin.aba(self._model, self._data, state.q, state.v, tau)), state, {}
+            cms, cds = self._phase_constraints(state.phase, state.anchors)
+            pin.initConstraintDynamics(self._model, self._data, cms, cds)
+            a = np.array(pin.constraintDynamics(self._model, self._data, state.q, state.v, tau, cms, cds, self._prox))
+            wrenches = {cm.name: np.array(cd.contact_force.vector) for cm, cd in zip(cms, cds)}
+            lifting = [(w[2], name) for name, w in wrenches.items()
+                       if self.robot.contact(name).spec.unilateral and w[2] < 0.0]
+            if not lifting:
+                return a, state, wrenches
+            released = min(lifting)[1]
+            state = replace(state, phase=state.phase - {released},
+                            anchors=tuple(a for a in state.anchors if a[0] != released))
+
+    def impact(self, q: np.ndarray, v: np.ndarray, phase: Phase,
+               anchors: tuple[tuple[str, pin.SE3], ...]) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """Velocity (nv,) just after a rigid inelastic impact of every foot of ``phase``, and each
+        foot's impulse (6,: N·s, N·m·s; foot frame)."""
+        cms, cds = self._phase_constraints(phase, anchors)
+        pin.initConstraintDynamics(self._model, self._data, cms, cds)
+        v_after = np.array(pin.impulseDynamics(self._model, self._data, q, v, cms, cds, 0.0, self._prox))
+        return v_after, {cm.name: np.array(cd.contact_force.vector) for cm, cd in zip(cms, cds)}
+
+    def step(self, state: ContactState, efforts: np.ndarray, force_world: np.ndarray,
+             point: PushPoint | None, dt: float) -> StepResult:
+        """One semi-implicit Euler step under held efforts (nu,) and a push; contact events included."""
+        tau = self.generalized_force(state.q, state.v, efforts, force_world, point)
+        a, solved, wrenches = self.solve(state, tau)
+        events = [f"lift_off:{name}" for name in sorted(state.phase - solved.phase)]
+        v = solved.v + dt * a
+        q = np.array(pin.integrate(self._model, solved.q, dt * v))
+        phase, anchors = solved.phase, solved.anchors
+        pin.forwardKinematics(self._model, self._data, q, v)
+        pin.updateFramePlacements(self._model, self._data)
+        landed = []
+        for contact in self.robot.contacts:
+            if contact.name in phase:
+                continue
+            placement = self._data.oMf[contact.frame_id]
+            sinking = pin.getFrameVelocity(self._model, self._data, contact.frame_id, pin.LOCAL_WORLD_ALIGNED).linear[2]
+            if placement.translation[2] <= 0.0 and sinking <= 0.0:
+                landed.append(contact.name)
+                anchors = anchors + ((contact.name, _flat_on_ground(pin.SE3(placement))),)
+        if landed:
+            phase = phase | frozenset(landed)
+            v, _ = self.impact(q, v, phase, anchors)
+            events += [f"touchdown:{name}" for name in landed]
+        reactions = {c.name: GroundReaction(wrenches[c.name][:3], wrenches[c.name][3:]) if c.name in wrenches
+                     else GroundReaction(np.zeros(3), np.zeros(3)) for c in self.robot.contacts}
+        return StepResult(ContactState(q, v, phase, anchors), a, reactions, tuple(events))
+
+    # --- checks -------------------------------------------------------------------------------
+    def constraint_residual(self, state: ContactState) -> float:
+        """Largest placement error (m or rad) of a foot on the ground from its anchor."""
+        worst = 0.0
+        for name, anchor in state.anchors:
+            error = pin.log6(anchor.actInv(self.foot_placement(state.q, name))).vector
+            worst = max(worst, float(np.max(np.abs(error))))
+        return worst
+
+    def contact_jacobian(self, q: np.ndarray, phase: Phase) -> np.ndarray:
+        """Stacked 6-D frame Jacobians (6·|phase| × nv, foot frames) of the feet of a phase."""
+        pin.computeJointJacobians(self._model, self._data, q)
+        pin.framesForwardKinematics(self._model, self._data, q)
+        rows = [pin.getFrameJacobian(self._model, self._data, c.frame_id, pin.LOCAL)
+                for c in self.robot.contacts if c.name in phase]
+        return np.vstack(rows) if rows else np.zeros((0, self.robot.nv))
+
+    def energy(self, q: np.ndarray, v: np.ndarray) -> float:
+        """Kinetic, gravitational and spring potential energy (J)."""
+        kinetic = pin.computeKineticEnergy(self._model, self._data, q, v)
+        potential = pin.computePotentialEnergy(self._model, self._data, q)
+        spring = 0.5 * float(np.sum(self.robot.stiffness * q[self.robot.q_index] ** 2))
+        return float(kinetic + potential + spring)

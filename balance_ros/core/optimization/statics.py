@@ -1,0 +1,132 @@
+"""Static equilibria of a robot on its feet: the upright actuation and the lean into a push.
+
+At rest the generalised forces balance: gravity (RNEA at zero velocity and acceleration) equals
+the push's J_pᵀ f, the efforts, the passive springs and the contact wrenches J_cᵀ λ.  The
+paper's constant-push equilibrium (II-C, III-B) is the posture "where the torques of each joint
+are zero".  The lateral model's knees cannot carry zero force; shared/models.md gives their
+desired force as f_d = f₀ − K_s·d_d.  We read it as the knee's total force along the joint, its
+actuator plus its spring (d positive when the leg lengthens): the knee actuators keep the force
+f₀ they need upright, and the springs deflect, by d_d, under the change of load.  So every
+equilibrium holds the efforts of upright (zero on joints without springs, f₀ on sprung ones),
+and the feet stay where they stand.  The 98-gain law then reads u = u_d − K(x − x_d) with u_d
+the upright efforts; its cost weighs u − u_d, the paper's Δf for the knees and τ for the rest.
+
+The unknowns are the full configuration and the contact wrenches; the residuals are the
+statics, each foot's placement error and a tiny pull of the wrenches towards zero, which
+picks the least-norm wrenches where a planar model's welds are redundant.  The push is ramped
+from zero (continuation), so the lean found is the one connected to standing straight.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+import scipy.optimize
+
+from balance_ros.core.dynamics.contact import ContactDynamics, ContactState
+from balance_ros.core.errors import EquilibriumError
+from balance_ros.core.model.contact_robot import ContactRobot
+from balance_ros.core.model.robot import PushPoint
+
+WRENCH_REGULARISATION = 1e-9
+"""Weight of the pull of the contact wrenches towards zero (picks the least-norm wrenches)."""
+TOLERANCE = 1e-9
+"""Largest residual (N, N·m or m) of an accepted equilibrium."""
+
+
+@dataclass(frozen=True)
+class Equilibrium:
+    """A static posture: the standing state (full q, zero velocity), the controller's desired
+    state x_d (nx,), the desired efforts u_d (nu,) that hold it, and each foot's wrench (6,)."""
+
+    state: ContactState
+    desired: np.ndarray
+    efforts: np.ndarray
+    wrenches: dict[str, np.ndarray]
+
+
+class Statics:
+    """Equilibria of one robot in its standing phase (every foot on the ground)."""
+
+    def __init__(self, robot: ContactRobot) -> None:
+        self.robot = robot
+        self.dynamics = ContactDynamics(robot)
+        self._data = robot.pin_model.createData()
+        self._standing = self.dynamics.standing_state()
+        self._sprung = robot.stiffness > 0
+
+    @functools.cached_property
+    def upright(self) -> Equilibrium:
+        """Upright at rest: sprung joints carry their share of the weight, the others nothing."""
+        robot, q = self.robot, self.robot.q_neutral
+        gravity = self._gravity(q)
+        jacobian = self.dynamics.contact_jacobian(q, robot.all_contacts)
+        columns = [robot.actuation(np.eye(robot.nu)[i]) for i in np.flatnonzero(self._sprung)]
+        system = np.column_stack(columns + [jacobian.T])
+        solution, *_ = np.linalg.lstsq(system, gravity, rcond=None)
+        residual = float(np.max(np.abs(system @ solution - gravity)))
+        if residual > TOLERANCE * max(1.0, robot.weight):
+            raise EquilibriumError(f"{robot.spec.path}: upright needs efforts on joints without springs "
+                                   f"(static residual {residual:.3g})")
+        efforts = np.zeros(robot.nu)
+        efforts[self._sprung] = solution[: len(columns)]
+        return Equilibrium(self._standing, np.zeros(robot.nx), efforts, self._wrenches(solution[len(columns):]))
+
+    def lean(self, force_world: np.ndarray, point: PushPoint, steps: int = 20) -> Equilibrium:
+        """The equilibrium under a constant push (3,) at a body point, continued from upright.
+
+        Raises EquilibriumError when no equilibrium is found or it leaves the joint limits.
+        """
+        robot = self.robot
+        force_world = np.asarray(force_world, dtype=float)
+        n_wrench = 6 * len(robot.contacts)
+        unknowns = np.concatenate([np.zeros(robot.nv), self._flat(self.upright.wrenches)])
+        for fraction in np.linspace(0.0, 1.0, steps + 1)[1:]:
+            force = fraction * force_world
+            result = scipy.optimize.least_squares(
+                self._residuals, unknowns, args=(force, point), method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15)
+            unknowns = result.x
+            residual = float(np.max(np.abs(self._residuals(unknowns, force, point)[:-n_wrench])))
+            if residual > TOLERANCE * max(1.0, robot.weight):
+                raise EquilibriumError(f"no equilibrium found for a push of {force_world.tolist()} N at "
+                                       f"{point.height:.3f} m (residual {residual:.3g} at {fraction:.0%} of the push)")
+            q = self._configuration(unknowns)
+            joints = q[robot.q_index]
+            outside = (joints <= robot.position_lower) | (joints >= robot.position_upper)
+            if np.any(outside):
+                names = [n for n, o in zip(robot.joint_names, outside) if o]
+                raise EquilibriumError(
+                    f"the lean for a push of {force_world[:2].tolist()} N at {point.height:.3f} m leaves the "
+                    f"limits of joint(s) {names} (reached at {fraction:.0%} of the push)")
+        q = self._configuration(unknowns)
+        state = ContactState(q, np.zeros(robot.nv), self._standing.phase, self._standing.anchors)
+        desired = np.concatenate([q[robot.q_index], np.zeros(robot.nu)])
+        return Equilibrium(state, desired, self.upright.efforts, self._wrenches(unknowns[robot.nv:]))
+
+    def _configuration(self, unknowns: np.ndarray) -> np.ndarray:
+        return np.array(pin.integrate(self.robot.pin_model, self.robot.q_neutral, unknowns[: self.robot.nv]))
+
+    def _residuals(self, unknowns: np.ndarray, force: np.ndarray, point: PushPoint) -> np.ndarray:
+        robot, dynamics = self.robot, self.dynamics
+        q = self._configuration(unknowns)
+        wrenches = unknowns[robot.nv:]
+        efforts = self.upright.efforts + robot.passive_efforts(q, np.zeros(robot.nv))
+        jacobian = dynamics.contact_jacobian(q, robot.all_contacts)
+        statics = (self._gravity(q) - dynamics.push_torque(q, force, point) - robot.actuation(efforts)
+                   - jacobian.T @ wrenches)
+        placement = [pin.log6(anchor.actInv(dynamics.foot_placement(q, name))).vector
+                     for name, anchor in self._standing.anchors]
+        return np.concatenate([statics, *placement, WRENCH_REGULARISATION * wrenches])
+
+    def _gravity(self, q: np.ndarray) -> np.ndarray:
+        zero = np.zeros(self.robot.nv)
+        return np.array(pin.rnea(self.robot.pin_model, self._data, q, zero, zero))
+
+    def _wrenches(self, flat: np.ndarray) -> dict[str, np.ndarray]:
+        return {c.name: flat[6 * i: 6 * i + 6].copy() for i, c in enumerate(self.robot.contacts)}
+
+    def _flat(self, wrenches: dict[str, np.ndarray]) -> np.ndarray:
+        return np.concatenate([wrenches[c.name] for c in self.robot.contacts])
