@@ -6,9 +6,9 @@
 /**:
   ros__parameters:
     use_sim_time: true  # every node follows the simulator's /clock
-    urdf: urdf/sagittal.urdf  # robot URDF, absolute or relative to the package share directory
-    push_frame: head  # URDF frame at the top of the push chain (pushes act below it)
-    joints: [ankle, hip]  # controlled joints, in command order
+    model: config/models/sagittal.yaml  # model file (URDF, feet, controlled joints, push chain), absolute or relative to the package share directory
+    joints: [ankle, hip]  # controlled joints, in command order (each joint of the model once)
+    # foot_wrench_topics: []  (unset) one geometry_msgs/WrenchStamped topic per foot, in the model file's contact order; empty: /<contact name>/wrench
     control_period: 0.01  # control period T (s)
 
 simulator:
@@ -16,7 +16,7 @@ simulator:
     physics_dt: 0.001  # physics step (s); control_period must be an integer multiple
     mode: lockstep  # 'lockstep': each period wait for the controller's command; 'realtime': step against wall time
     lockstep_timeout: 1.0  # wall seconds to wait for a command before applying the last one ('controller late')
-    # initial_positions: []  (unset) rest posture at start and on reset (rad), one per joint in `joints` order; empty: upright
+    # initial_positions: []  (unset) rest posture at start and on reset (rad or m), one per joint in `joints` order, every foot on the ground; empty: upright
     duration: 0.0  # stop after this much sim time (s) and exit; 0: run until stopped
     min_subscribers: 1  # the run starts once /joint_states has this many matched subscribers (in lockstep also the commands a publisher): 3 for estimator, controller and recorder, so none misses the start
     latency_window: 1000  # periods in the rolling latency and real-time-factor statistics
@@ -53,7 +53,7 @@ recorder:
   ros__parameters:
     output: out/run_bag  # bag directory to write; a relative path is relative to the current directory
     overwrite: false  # replace an existing bag at output (anything else there is refused)
-    topics: [/clock, /joint_states, /foot/wrench, /push/request, /push/applied, /push/estimate, /push/estimate/wrench, /gain_scheduler/gains, /gain_scheduler/desired_state, /effort_controller/commands, /diagnostics]  # topics to record: suite topic names, or '/name:pkg/msg/Type' for others; an empty list records every suite topic
+    topics: [/clock, /joint_states, /push/request, /push/applied, /push/estimate, /push/estimate/wrench, /gain_scheduler/gains, /gain_scheduler/desired_state, /effort_controller/commands, /diagnostics, '/foot/wrench:geometry_msgs/msg/WrenchStamped']  # topics to record: suite topic names, or '/name:pkg/msg/Type' for others (the feet's wrenches); an empty list records every suite topic but the feet's wrenches
 
 push_player:
   ros__parameters:

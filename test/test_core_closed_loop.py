@@ -10,6 +10,7 @@ import pytest
 from balance_ros.core.control.closed_loop import replay_bag, run_closed_loop
 from balance_ros.core.control.gain_table import GainTable, load_table
 from balance_ros.core.io.interfaces import PushWrench
+from factory import robot
 from balance_ros.core.model.robot import RobotModel
 from balance_ros.core.io.recording import PushRequest
 
@@ -24,7 +25,7 @@ def tables(repo_root: Path, sagittal_model: RobotModel) -> tuple[GainTable, Gain
 @pytest.mark.parametrize("bag", ["impulse_series", "constant_series", "mixed_sequence"])
 def test_shipped_bags_are_recovered(repo_root: Path, sagittal_model: RobotModel, tables: tuple, bag: str) -> None:
     """No fall, at rest at the end, and the push the estimator saw follows the true one."""
-    run = replay_bag(sagittal_model, *tables, repo_root / "bags" / bag, tail=4.0)
+    run = replay_bag(robot('sagittal'), *tables, repo_root / "bags" / bag, tail=4.0)
     assert run.fall is None and run.recovered
     active = abs(run.push_force) > 5.0
     assert active.any()
@@ -36,5 +37,5 @@ def test_shipped_bags_are_recovered(repo_root: Path, sagittal_model: RobotModel,
 def test_a_push_beyond_the_tables_topples_the_robot(sagittal_model: RobotModel, tables: tuple) -> None:
     """80 N at the head is beyond what any entry recovers: the run must report the fall."""
     requests = (PushRequest.of(int(1e9), PushWrench(80.0, sagittal_model.head_height(), 0.0)),)
-    run = run_closed_loop(sagittal_model, *tables, requests, 5.0)
+    run = run_closed_loop(robot('sagittal'), *tables, requests, 5.0)
     assert run.fall is not None and not run.recovered

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from factory import robot
 from balance_ros.core.optimization.config import load_optimize_config
 from balance_ros.core.control.law import control_torque, effort_bounds
 from balance_ros.core.dynamics.rigid import Dynamics
@@ -221,7 +222,7 @@ def test_on_the_simulator_engine(simulation: Simulation, sagittal_model: RobotMo
     """The simulator's own engine (core.simulation: push applied at its stamp, effort and foot
     wrench of the last physics step) under the upright LQR: the targets hold too."""
     model = sagittal_model
-    engine = SimulationEngine(model, SimulatorSettings())
+    engine = SimulationEngine(robot('sagittal'), SimulatorSettings())
     push = Push(kind, size, height, FORWARD, start=0.5043, duration=math.inf)
     force, moment = PushWrench(push.force, height, FORWARD).to_wrench()
     engine.request(push.start, force, moment)
@@ -230,9 +231,10 @@ def test_on_the_simulator_engine(simulation: Simulation, sagittal_model: RobotMo
     estimator, estimates = PushEstimator(model, EstimatorSettings()), []
     sample = engine.sample()
     for _ in range(150):
+        ground = sample.reactions['foot']  # the bolted foot's frame is the world's, at the sole origin
         estimates.append(estimator.update(sample.time, sample.position, sample.velocity, sample.effort,
-                                          sample.ground.force, sample.ground.moment))
-        bounds = effort_bounds(model.effort_limit, model.foot_joint_mask, sample.ground.normal / model.weight,
+                                          ground.force, ground.moment))
+        bounds = effort_bounds(model.effort_limit, model.foot_joint_mask, ground.normal / model.weight,
                                simulation.rollout.cop_margin)
         engine.command(control_torque(simulation.upright, np.concatenate([sample.position, sample.velocity]),
                                       np.zeros(model.nx), bounds))

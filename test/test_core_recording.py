@@ -15,7 +15,9 @@ from rosbags.typesys import Stores, get_typestore
 
 from balance_ros.core.io.bag_io import BagWriter, serialize
 from balance_ros.core.errors import BagError, ConfigError
-from balance_ros.core.io.interfaces import DESIRED_STATE, GAINS, JOINT_STATES, PUSH_REQUEST, SUITE_TOPICS, PushWrench
+from balance_ros.core.io.interfaces import (
+    DESIRED_STATE, GAINS, JOINT_STATES, PUSH_REQUEST, SUITE_TOPICS, PushWrench, foot_wrench_topic, suite_topics,
+)
 from balance_ros.core.model.push import IMPULSE_DURATION, PushKind
 from balance_ros.core.io.recording import (
     NS,
@@ -63,8 +65,12 @@ def impulse(**fields: object) -> dict[str, object]:
 
 
 def test_topics_default_to_every_suite_topic() -> None:
-    assert RecorderSettings().topic_types() == SUITE_TOPICS
+    """By default the suite's topics with the default (sagittal) model's foot wrench; an empty list
+    means the suite's topics without any foot's (their names come with the model)."""
+    assert RecorderSettings().topic_types() == suite_topics([foot_wrench_topic("foot")])
+    assert suite_topics([foot_wrench_topic("foot")])["/foot/wrench"] == "geometry_msgs/msg/WrenchStamped"
     assert parse_topics(None) == parse_topics(()) == SUITE_TOPICS  # `topics:=[]` arrives as None
+    assert "/foot/wrench" not in SUITE_TOPICS
 
 
 def test_topics_select_suite_topics_or_typed_others() -> None:

@@ -1,5 +1,6 @@
-"""The simulator's engine: settings, joint order, push schedule, falls, reset, speed, and
-equivalence with the compiled rollouts the gain tables are optimised with."""
+"""The simulator's engine: settings, joint order, push schedule, falls, reset, speed, contact
+phases and events, and equivalence with the compiled rollouts the sagittal gain tables are
+optimised with.  The engine runs every model (factory.CASES) through ContactDynamics."""
 import math
 import time
 from dataclasses import replace
@@ -9,12 +10,18 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from factory import CASES, ModelCase, robot
+from balance_ros.core.control.law import control_torque, foot_bounds
+from balance_ros.core.dynamics.contact import ContactDynamics, ContactState, StepResult
+from balance_ros.core.dynamics.rigid import GroundReaction
+from balance_ros.core.model.contact_robot import ContactRobot
 from balance_ros.core.optimization.config import load_optimize_config
-from balance_ros.core.dynamics.rigid import Dynamics
 from balance_ros.core.errors import ConfigError
 from balance_ros.core.io.interfaces import PushWrench
 from balance_ros.core.model.robot import RobotModel
 from balance_ros.core.model.push import Push, PushKind, force_profile
+from balance_ros.core.optimization.constrained_lqr import lqr_gains
+from balance_ros.core.optimization.statics import Statics
 from balance_ros.core.optimization.rollout import RolloutFactory
 from balance_ros.core.model.joints import JointOrder
 from balance_ros.core.dynamics.simulation import (
@@ -31,9 +38,31 @@ def wrench(size: float, height: float, direction: float = 0.0) -> tuple[np.ndarr
     return PushWrench(size, height, direction).to_wrench()
 
 
-def engine(model: RobotModel, **settings: object) -> Simulation:
-    """An engine with default settings except those given."""
-    return Simulation(model, SimulatorSettings(**settings))
+@pytest.fixture(scope='module')
+def sagittal() -> ContactRobot:
+    """The sagittal model file's robot (the bolted foot on the planar base)."""
+    return robot('sagittal')
+
+
+@pytest.fixture(params=CASES, ids=[c.name for c in CASES])
+def case(request: pytest.FixtureRequest) -> ModelCase:
+    return request.param
+
+
+def engine(model: ContactRobot, **settings: object) -> Simulation:
+    """An engine with the model's own joints, period and physics step, and the given settings."""
+    defaults = {'joints': model.joint_names, 'control_period': model.spec.control_period,
+                'physics_dt': model.spec.physics_dt}
+    return Simulation(model, SimulatorSettings(**{**defaults, **settings}))
+
+
+def full_state(model: ContactRobot, sample: Sample) -> tuple[np.ndarray, np.ndarray]:
+    """The full configuration and velocity (base included) of a sample, its push contact on its
+    upright anchor."""
+    dynamics = ContactDynamics(model)
+    contact = model.spec.push_contact
+    q = dynamics.configuration_on(sample.position, contact, dynamics.standing_state().anchor(contact))
+    return q, dynamics.velocity_on(q, sample.velocity, contact)
 
 
 def run_to(sim: Simulation, seconds: float) -> list[Sample]:
@@ -74,16 +103,25 @@ def test_settings_defaults() -> None:
 
 
 @pytest.mark.parametrize('joints', [('ankle', 'knee'), ('ankle',), ('ankle', 'hip', 'knee')])
-def test_engine_requires_the_models_joints(sagittal_model: RobotModel, joints: tuple) -> None:
+def test_engine_requires_the_models_joints(sagittal: ContactRobot, joints: tuple) -> None:
     """The `joints` parameter must name each model joint once (checked against the model)."""
     with pytest.raises(ConfigError, match="parameter 'joints'"):
-        engine(sagittal_model, joints=joints)
+        engine(sagittal, joints=joints)
 
 
-def test_initial_positions_inside_limits(sagittal_model: RobotModel) -> None:
+def test_initial_positions_inside_limits(sagittal: ContactRobot) -> None:
     """A start posture outside the URDF limits is refused."""
     with pytest.raises(ConfigError, match="parameter 'initial_positions'"):
-        engine(sagittal_model, initial_positions=(0.0, 0.6))
+        engine(sagittal, initial_positions=(0.0, 0.6))
+
+
+def test_initial_positions_must_stand_on_every_foot() -> None:
+    """With two feet, a posture that lifts one off the ground is no rest posture."""
+    lateral = robot('lateral')
+    bent = np.zeros(lateral.nu)
+    bent[lateral.joint_names.index('left_hip')] = 0.1
+    with pytest.raises(ConfigError, match="parameter 'initial_positions'.*'right_foot' is not flat"):
+        engine(lateral, initial_positions=tuple(bent))
 
 
 def test_joint_order_maps_both_ways() -> None:
@@ -125,15 +163,17 @@ def one_second_factory(sagittal_model: RobotModel, optimize_config_path: Path) -
     return RolloutFactory(sagittal_model, replace(settings, horizon=1.0))
 
 
-def test_engine_reproduces_the_compiled_rollout(sagittal_model: RobotModel, one_second_factory: RolloutFactory) -> None:
-    """Fed the rollout's per-period torques and its push, the engine follows the rollout's
-    trajectory and foot load to 1e-6 over 1 s (both integrate the same physics)."""
+def test_engine_reproduces_the_compiled_rollout(sagittal: ContactRobot, sagittal_model: RobotModel,
+                                                one_second_factory: RolloutFactory) -> None:
+    """Fed the rollout's per-period torques and its push, the engine (the contact model's bolted
+    foot) follows the fixed-base rollout's trajectory and foot load to 1e-6 over 1 s (the same
+    physics: the contact solver's proximal damping changes the 14th digit)."""
     st = one_second_factory.settings
     start = np.array([0.05, -0.08, 0.0, 0.0])
     push = Push(PushKind.IMPULSE, 8.0, HEAD, 0.0, start=0.2)
     profile = force_profile([push], st.control_period, st.periods)
     trace = one_second_factory.simulate(UPRIGHT_K, np.zeros(4), start, profile, sagittal_model.push_point(HEAD))
-    sim = engine(sagittal_model, initial_positions=tuple(start[:2]))
+    sim = engine(sagittal, initial_positions=tuple(start[:2]))
     assert sim.request(0.2, *wrench(push.force, HEAD)).accepted
     assert sim.request(0.3, np.zeros(3), np.zeros(3)).accepted
     states, loads = [], []
@@ -141,7 +181,7 @@ def test_engine_reproduces_the_compiled_rollout(sagittal_model: RobotModel, one_
         sim.command(trace.torques[:, k])
         sample = sim.step_period()
         states.append(np.concatenate([sample.position, sample.velocity]))
-        loads.append(sample.ground.normal / sagittal_model.weight)
+        loads.append(sample.reactions['foot'].normal / sagittal.weight)
     assert sim.time == pytest.approx(1.0)
     assert np.max(np.abs(trace.states)) > 0.05  # a real motion, pushed and recovering
     assert np.ptp(trace.torques[0]) > 50.0
@@ -151,62 +191,123 @@ def test_engine_reproduces_the_compiled_rollout(sagittal_model: RobotModel, one_
 
 # ---- physics sanity
 
-def energy(model: RobotModel, sample: Sample) -> float:
+def energy(model: ContactRobot, sample: Sample) -> float:
     """Kinetic plus potential energy of a sample."""
-    return Dynamics(model).energy(np.concatenate([sample.position, sample.velocity]))
+    return ContactDynamics(model).energy(*full_state(model, sample))
 
 
-def test_zero_torque_conserves_energy_until_the_fall(sagittal_model: RobotModel) -> None:
+def test_zero_torque_conserves_energy_until_the_fall(sagittal: ContactRobot) -> None:
     """Without torque or push the (symplectic) integration keeps the energy within 0.2 J
     while the robot falls from a small lean, gaining ~40 J of kinetic energy."""
-    sim = engine(sagittal_model, initial_positions=(0.02, 0.0))
-    e0 = energy(sagittal_model, sim.sample())
+    sim = engine(sagittal, initial_positions=(0.02, 0.0))
+    e0 = energy(sagittal, sim.sample())
     samples = []
     while sim.fall is None and sim.time < 3.0:
         samples.append(sim.step_period())
     standing = samples[:-1]
     assert sim.fall is not None
-    assert max(abs(energy(sagittal_model, s) - e0) for s in standing) < 0.2
-    kinetic = max(pin.computeKineticEnergy(sagittal_model.pin_model, sagittal_model.pin_model.createData(),
-                                           s.position, s.velocity) for s in standing)
+    assert max(abs(energy(sagittal, s) - e0) for s in standing) < 0.2
+    kinetic = max(pin.computeKineticEnergy(sagittal.pin_model, sagittal.pin_model.createData(),
+                                           *full_state(sagittal, s)) for s in standing)
     assert kinetic > 20.0
 
 
-def test_constant_push_does_work_at_its_point(sagittal_model: RobotModel) -> None:
-    """With a constant push and no torque, the energy gained is the force times the
-    displacement of the point it acts on (F · Δp), so the push acts where it should."""
-    height, force = 1.1, 30.0
-    sim = engine(sagittal_model)
-    f, m = wrench(force, height)
+@pytest.mark.parametrize('height', [0.5, 1.1])
+def test_constant_push_does_work_at_its_point(case: ModelCase, height: float) -> None:
+    """With a constant push and the held upright efforts, the energy gained (springs included) is
+    the push's work F · Δp at the point it acts on, plus the efforts' work, less what the knee
+    dampers dissipate: the push acts where it should (on the lateral model's left leg at 0.5 m,
+    its torso at 1.1 m)."""
+    model = robot(case.name)
+    force = 30.0
+    sim = engine(model)
+    f, m = wrench(force, height, case.push_direction)
     assert sim.request(0.0, f, m).accepted
-    point = sagittal_model.push_point(height)
-    data = sagittal_model.pin_model.createData()
+    point = model.push_point(height)
+    data = model.pin_model.createData()
+    efforts = Statics(model).upright.efforts
 
     def where(sample: Sample) -> np.ndarray:
-        pin.forwardKinematics(sagittal_model.pin_model, data, sample.position)
+        pin.forwardKinematics(model.pin_model, data, full_state(model, sample)[0])
         return data.oMi[point.joint_id].act(point.local_point)
 
     first = sim.sample()
-    last = run_to(sim, 0.4)[-1]
-    assert sim.fall is None
-    work = float(f @ (where(last) - where(first)))
-    assert work > 1.0
-    assert energy(sagittal_model, last) - energy(sagittal_model, first) == pytest.approx(work, rel=0.02)
+    trace = [first, *run_to(sim, 0.3)]
+    assert sim.fall is None and trace[-1].phase == model.all_contacts
+    work = float(f @ (where(trace[-1]) - where(first)))
+    assert work > 0.5  # a real motion (the lateral knees' springs keep it under 1 J in 0.3 s)
+    effort_work = float(efforts @ (trace[-1].position - first.position))
+    period = model.spec.control_period
+    dissipated = sum(period * float(model.damping @ s.velocity ** 2) for s in trace[1:])
+    gained = energy(model, trace[-1]) - energy(model, first)
+    assert gained == pytest.approx(work + effort_work - dissipated, rel=0.02)
 
 
-def test_foot_wrench_is_the_last_physics_steps_ground_reaction(sagittal_model: RobotModel) -> None:
+def test_foot_wrench_is_the_last_physics_steps_ground_reaction(sagittal: ContactRobot) -> None:
     """At rest the ground carries the weight; the ankle torque shows as the ground's moment."""
-    sim = engine(sagittal_model)
-    assert sim.sample().ground.normal == pytest.approx(sagittal_model.weight, rel=1e-12)
+    sim = engine(sagittal)
+    assert sim.sample().reactions['foot'].normal == pytest.approx(sagittal.weight, rel=1e-12)
     sim.command(np.array([5.0, -3.0]))
     sample = sim.step_period()
     np.testing.assert_array_equal(sample.effort, [5.0, -3.0])
-    assert sample.ground.moment[1] == pytest.approx(-5.0, abs=1e-9)  # ankle axis is -y
+    assert sample.reactions['foot'].moment[1] == pytest.approx(-5.0, abs=1e-9)  # ankle axis is -y
 
 
-def test_commands_are_clipped_to_the_effort_limits(sagittal_model: RobotModel) -> None:
+def test_rest_holds_every_model_still_on_all_its_feet(case: ModelCase) -> None:
+    """Rest is every foot down at the upright efforts (the lateral knees carry their share of the
+    weight): it stays still, the feet share the weight, and no contact event happens."""
+    model = robot(case.name)
+    sim = engine(model)
+    upright = Statics(model).upright.efforts
+    first = sim.sample()
+    np.testing.assert_array_equal(first.effort, upright)
+    assert list(first.reactions) == [c.name for c in model.contacts]
+    samples = run_to(sim, 0.5)
+    for sample in samples:
+        assert sample.phase == model.all_contacts and sample.events == ()
+        assert np.max(np.abs(sample.position)) < 1e-9 and np.max(np.abs(sample.velocity)) < 1e-9
+        normals = [sample.reactions[c.name].normal for c in model.contacts]
+        np.testing.assert_allclose(normals, model.weight / len(model.contacts), rtol=1e-6)
+    if np.any(model.stiffness):
+        assert np.max(np.abs(upright)) > 100.0  # the lateral knees: ~192 N each
+
+
+def test_foot_lift_and_touchdown_are_sampled_events() -> None:
+    """A sideways head impulse under the upright LQR (per-foot clip) lifts the lateral model's far foot: the
+    samples carry the phase without it, each period's events (lift-off then touchdown, stamped
+    inside the period that ends at the sample) and a zero wrench for the foot in the air."""
+    lateral = robot('lateral')
+    statics = Statics(lateral)
+    gains = lqr_gains(statics.dynamics, statics.upright, np.zeros(3), None)
+    sim = engine(lateral)
+    head = lateral.head_height()
+    sim.request(0.1, *wrench(70.0, head, -math.pi / 2))  # 7 N·s towards +y (the left)
+    sim.request(0.2, np.zeros(3), np.zeros(3))
+    events, airborne = [], []
+    while sim.time < 3.0:
+        now = sim.sample()
+        normals = [now.reactions[c.name].normal for c in lateral.contacts]
+        bounds = foot_bounds(lateral.effort_limit, lateral.foot_levers(), normals, 0.95)
+        sim.command(control_torque(gains, np.concatenate([now.position, now.velocity]), np.zeros(lateral.nx),
+                                   bounds, desired_effort=statics.upright.efforts))
+        sample = sim.step_period()
+        for when, event in sample.events:
+            assert sample.time - lateral.spec.control_period < when <= sample.time + 1e-12
+            events.append(event)
+        if sample.phase != lateral.all_contacts:
+            airborne.append(sample)
+    assert sim.fall is None
+    assert events[:2] == ['lift_off:right_foot', 'touchdown:right_foot']
+    assert airborne and all(s.phase == frozenset({'left_foot'}) for s in airborne)
+    for sample in airborne:
+        assert not np.any(sample.reactions['right_foot'].force)
+        assert sample.reactions['left_foot'].normal > 0.9 * lateral.weight
+    assert sim.sample().phase == lateral.all_contacts
+
+
+def test_commands_are_clipped_to_the_effort_limits(sagittal: ContactRobot) -> None:
     """The applied effort is the command saturated at the URDF limits; bad commands raise."""
-    sim = engine(sagittal_model)
+    sim = engine(sagittal)
     sim.command(np.array([-500.0, 500.0]))
     np.testing.assert_array_equal(sim.step_period().effort, [-50.0, 157.0])
     for bad in ([math.nan, 0.0], [0.0, math.inf], [1.0], [1.0, 2.0, 3.0]):
@@ -215,11 +316,12 @@ def test_commands_are_clipped_to_the_effort_limits(sagittal_model: RobotModel) -
     np.testing.assert_array_equal(sim.step_period().effort, [-50.0, 157.0])  # last good one held
 
 
-def test_physics_step_is_fast_enough_for_1khz(sagittal_model: RobotModel) -> None:
+def test_physics_step_is_fast_enough_for_1khz(case: ModelCase) -> None:
     """A physics step under push and torque costs well under the 1 ms of 1 kHz real time."""
-    sim = engine(sagittal_model)
-    sim.request(0.0, *wrench(20.0, HEAD))
-    sim.command(np.array([2.0, -1.0]))
+    model = robot(case.name)
+    sim = engine(model)
+    sim.request(0.0, *wrench(20.0, model.head_height(), case.push_direction))
+    sim.command(Statics(model).upright.efforts + 1.0)
     best = math.inf
     for _ in range(3):
         begin = time.perf_counter()
@@ -228,36 +330,37 @@ def test_physics_step_is_fast_enough_for_1khz(sagittal_model: RobotModel) -> Non
         best = min(best, (time.perf_counter() - begin) / (50 * sim.settings.substeps))
         sim.reset()
     print(f'physics step: {best * 1e6:.1f} us')
-    assert best < 1e-3
+    assert best < 0.5e-3
 
 
 # ---- push requests
 
-def test_future_requests_apply_exactly_at_their_stamps(sagittal_model: RobotModel) -> None:
+def test_future_requests_apply_exactly_at_their_stamps(sagittal: ContactRobot) -> None:
     """Queued requests start at the first physics step at or after their stamp, even inside a
     period: the trajectory equals stepping the dynamics by hand with the push on steps 53..80."""
     f, m = wrench(60.0, HEAD)
-    sim = engine(sagittal_model)
+    sim = engine(sagittal)
     assert sim.request(0.053, f, m).accepted
     assert sim.request(0.081, np.zeros(3), np.zeros(3)).accepted
     samples = run_to(sim, 0.12)
-    dynamics, point = Dynamics(sagittal_model), sagittal_model.push_point(HEAD)
-    x = np.zeros(4)
+    dynamics, point = ContactDynamics(sagittal), sagittal.push_point(HEAD)
+    state = dynamics.standing_state()
     for step in range(120):
-        x, _ = dynamics.step(x, np.zeros(2), f if 53 <= step < 81 else np.zeros(3), point, 0.001)
+        state = dynamics.step(state, np.zeros(2), f if 53 <= step < 81 else np.zeros(3), point, 0.001).state
         if (step + 1) % 10 == 0:
             sample = samples[(step + 1) // 10 - 1]
-            np.testing.assert_allclose(np.concatenate([sample.position, sample.velocity]), x, atol=1e-12, rtol=0)
+            np.testing.assert_allclose(np.concatenate([sample.position, sample.velocity]),
+                                       sagittal.controller_state(state.q, state.v), atol=1e-12, rtol=0)
     applied = {round(s.time, 3): s.push_force[0] for s in samples}
     assert [applied[t] for t in (0.05, 0.06, 0.08, 0.09)] == [0.0, 60.0, 60.0, 0.0]
-    assert np.max(np.abs(x[:2])) > 1e-4
+    assert np.max(np.abs(state.q[sagittal.q_index])) > 1e-4
 
 
-def test_request_at_a_boundary_shows_at_that_stamp(sagittal_model: RobotModel) -> None:
+def test_request_at_a_boundary_shows_at_that_stamp(sagittal: ContactRobot) -> None:
     """/push/applied is the push in force from the sample's time on: a request stamped t_k
     appears in the sample at t_k, with its moment about the sole origin."""
     f, m = wrench(40.0, 1.1, math.pi)
-    sim = engine(sagittal_model)
+    sim = engine(sagittal)
     sim.request(0.05, f, m)
     sim.request(0.15, np.zeros(3), np.zeros(3))
     by_time = {round(s.time, 3): s for s in run_to(sim, 0.2)}
@@ -267,9 +370,9 @@ def test_request_at_a_boundary_shows_at_that_stamp(sagittal_model: RobotModel) -
     assert not np.any(by_time[0.15].push_force) and not np.any(by_time[0.15].push_moment)
 
 
-def test_zero_stamp_means_now_and_holds(sagittal_model: RobotModel) -> None:
+def test_zero_stamp_means_now_and_holds(sagittal: ContactRobot) -> None:
     """A zero stamp applies at the current time and holds until the next request."""
-    sim = engine(sagittal_model)
+    sim = engine(sagittal)
     run_to(sim, 0.1)
     f, m = wrench(25.0, HEAD)
     for _ in range(2):  # the second at the same time too
@@ -278,9 +381,9 @@ def test_zero_stamp_means_now_and_holds(sagittal_model: RobotModel) -> None:
     np.testing.assert_allclose(run_to(sim, 0.5)[-1].push_force, f)
 
 
-def test_requests_are_applied_in_stamp_order(sagittal_model: RobotModel) -> None:
+def test_requests_are_applied_in_stamp_order(sagittal: ContactRobot) -> None:
     """Future requests arriving out of order are sorted; a second one at a queued stamp replaces it."""
-    sim = engine(sagittal_model)
+    sim = engine(sagittal)
     sim.request(0.04, *wrench(30.0, HEAD))
     sim.request(0.02, *wrench(10.0, HEAD))
     sim.request(0.03, *wrench(20.0, HEAD))
@@ -289,10 +392,10 @@ def test_requests_are_applied_in_stamp_order(sagittal_model: RobotModel) -> None
     assert [forces[t] for t in (0.01, 0.02, 0.03, 0.04)] == [0.0, 10.0, 21.0, 30.0]
 
 
-def test_stale_requests_are_rejected_late_ones_applied_now(sagittal_model: RobotModel) -> None:
+def test_stale_requests_are_rejected_late_ones_applied_now(sagittal: ContactRobot) -> None:
     """A stamp before the last applied push is rejected; one in the past but after it is
     applied at once and reported late."""
-    sim = engine(sagittal_model)
+    sim = engine(sagittal)
     sim.request(0.05, *wrench(30.0, HEAD))
     run_to(sim, 0.1)
     before = sim.sample().push_force
@@ -316,10 +419,10 @@ def test_stale_requests_are_rejected_late_ones_applied_now(sagittal_model: Robot
     ([1.0, 2.0], [0.0, 0.0, 0.0], '3 components'),
 ])
 def test_bad_wrenches_are_rejected_with_a_reason(
-    sagittal_model: RobotModel, force: list, moment: list, message: str,
+    sagittal: ContactRobot, force: list, moment: list, message: str,
 ) -> None:
     """A wrench that is no horizontal push on the body is rejected, the current push kept."""
-    sim = engine(sagittal_model)
+    sim = engine(sagittal)
     f, m = wrench(12.0, HEAD)
     sim.request(0.0, f, m)
     outcome = sim.request(0.0, force, moment)
@@ -327,18 +430,33 @@ def test_bad_wrenches_are_rejected_with_a_reason(
     np.testing.assert_allclose(sim.step_period().push_force, f)
 
 
+def test_pushes_in_the_lateral_plane_apply_at_every_height() -> None:
+    """The lateral model takes sideways pushes (±π/2) at its legs and torso; a forward push at the
+    left leg, whose line of action misses the body (the leg is 0.0889 m to the side), is refused."""
+    lateral = robot('lateral')
+    sim = engine(lateral)
+    for height in (0.3, 0.5, 1.0, lateral.head_height()):
+        for direction in (math.pi / 2, -math.pi / 2):
+            f, m = wrench(20.0, height, direction)
+            assert sim.request(0.0, f, m).accepted, (height, direction)
+            np.testing.assert_allclose(sim.step_period().push_force, f)
+    outcome = sim.request(0.0, *wrench(20.0, 0.5, 0.0))
+    assert not outcome.accepted and 'misses the body by 0.0889 m' in outcome.problem
+    assert sim.request(0.0, *wrench(20.0, 1.0, 0.0)).accepted  # the torso is on the centre line
+
+
 # ---- falls and reset
 
-def test_fall_freezes_the_robot_where_it_fell(sagittal_model: RobotModel) -> None:
+def test_fall_freezes_the_robot_where_it_fell(sagittal: ContactRobot) -> None:
     """Leaving a joint limit sets the fall reason; positions then stay, velocities read zero,
     while time and the push schedule go on."""
-    sim = engine(sagittal_model)
+    sim = engine(sagittal)
     sim.command(np.array([0.0, -157.0]))  # full hip torque bends the trunk forward past -2.18 rad
     while sim.fall is None and sim.time < 2.0:
         sim.step_period()
     assert sim.fall is not None and "joint 'hip'" in sim.fall and 'left its limits' in sim.fall
     fallen = sim.sample()
-    assert fallen.position[1] < sagittal_model.position_lower[1]
+    assert fallen.position[1] < sagittal.position_lower[1]
     sim.request(sim.time + 0.02, *wrench(10.0, HEAD))
     later = run_to(sim, sim.time + 0.05)
     np.testing.assert_array_equal(later[-1].position, fallen.position)
@@ -349,24 +467,30 @@ def test_fall_freezes_the_robot_where_it_fell(sagittal_model: RobotModel) -> Non
 
 
 def test_non_finite_state_is_a_fall_keeping_the_last_finite_state(
-    sagittal_model: RobotModel, monkeypatch: pytest.MonkeyPatch,
+    sagittal: ContactRobot, monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     """If the integration ever produced NaN, the engine reports it and keeps the last finite state."""
-    sim = engine(sagittal_model, initial_positions=(0.1, -0.1))
+    sim = engine(sagittal, initial_positions=(0.1, -0.1))
     sim.step_period()
     good = sim.sample()
-    monkeypatch.setattr(Dynamics, 'step', lambda *args: (np.full(4, math.nan), np.full(2, math.nan)))
+
+    def blow_up(self: ContactDynamics, state: ContactState, *args: object) -> StepResult:
+        nan = np.full(sagittal.nv, math.nan)
+        return StepResult(ContactState(nan, nan, state.phase, state.anchors), nan,
+                          {'foot': GroundReaction(nan[:3], nan[:3])}, ())
+
+    monkeypatch.setattr(ContactDynamics, 'step', blow_up)
     sample = sim.step_period()
     assert 'non-finite state' in sample.fall
     np.testing.assert_array_equal(sample.position, good.position)
     np.testing.assert_array_equal(sample.velocity, [0.0, 0.0])
-    assert np.all(np.isfinite(sample.ground.force))
+    assert np.all(np.isfinite(sample.reactions['foot'].force))
 
 
-def test_reset_returns_to_rest(sagittal_model: RobotModel) -> None:
+def test_reset_returns_to_rest(sagittal: ContactRobot) -> None:
     """reset(): rest posture, zero velocity and torque, pushes (also queued) and fall cleared;
     time goes on, earlier stamps are stale; upright rest with zero torque stays exactly still."""
-    sim = engine(sagittal_model)
+    sim = engine(sagittal)
     sim.request(0.0, *wrench(50.0, HEAD))
     sim.request(0.5, *wrench(5.0, HEAD))
     sim.command(np.array([0.0, -157.0]))
@@ -379,16 +503,16 @@ def test_reset_returns_to_rest(sagittal_model: RobotModel) -> None:
     assert rest.time == pytest.approx(stopped)
     for values in (rest.position, rest.velocity, rest.effort, rest.push_force, rest.push_moment):
         np.testing.assert_array_equal(values, 0.0)
-    assert rest.ground.normal == pytest.approx(sagittal_model.weight)
+    assert rest.reactions['foot'].normal == pytest.approx(sagittal.weight)
     assert not sim.request(stopped - 0.01, *wrench(5.0, HEAD)).accepted
     for sample in run_to(sim, 0.6):
         np.testing.assert_array_equal(sample.position, 0.0)  # the queued 0.5 s push is gone
         np.testing.assert_array_equal(sample.push_force, 0.0)
 
 
-def test_reset_goes_to_the_configured_initial_posture(sagittal_model: RobotModel) -> None:
+def test_reset_goes_to_the_configured_initial_posture(sagittal: ContactRobot) -> None:
     """With initial_positions (in `joints` order) the rest posture is that posture."""
-    sim = engine(sagittal_model, joints=('hip', 'ankle'), initial_positions=(-0.2, 0.1))
+    sim = engine(sagittal, joints=('hip', 'ankle'), initial_positions=(-0.2, 0.1))
     np.testing.assert_array_equal(sim.sample().position, [0.1, -0.2])
     run_to(sim, 0.1)
     sim.reset()

@@ -81,7 +81,7 @@ class Peer:
         node = self.node
         self.clock = node.create_publisher(Clock, interfaces.CLOCK, RELIABLE)
         self.joint_states = node.create_publisher(JointState, interfaces.JOINT_STATES, RELIABLE)
-        self.wrench = node.create_publisher(WrenchStamped, interfaces.FOOT_WRENCH, RELIABLE)
+        self.wrench = node.create_publisher(WrenchStamped, interfaces.foot_wrench_topic('foot'), RELIABLE)
         self.fake_estimate = node.create_publisher(Float64MultiArray, interfaces.PUSH_ESTIMATE, RELIABLE)
         self.estimates: dict[int, PushEstimate] = {}
         self.estimate_wrenches: dict[int, WrenchStamped] = {}

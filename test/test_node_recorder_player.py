@@ -27,7 +27,9 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from balance_ros.core.io.bag_io import BagReader, BagWriter
-from balance_ros.core.io.interfaces import CLOCK, EFFORT_COMMANDS, GAINS, JOINT_STATES, PUSH_REQUEST, SUITE_TOPICS
+from balance_ros.core.io.interfaces import (
+    CLOCK, EFFORT_COMMANDS, GAINS, JOINT_STATES, PUSH_REQUEST, SUITE_TOPICS, foot_wrench_topic, suite_topics,
+)
 from balance_ros.core.io.recording import NS, load_push_schedule, ns_to_stamp, stamp_to_ns, to_ns
 from balance_ros.nodes.common import RELIABLE
 from balance_ros.nodes.recorder import Recorder
@@ -148,7 +150,7 @@ def test_recorder_loses_no_message_and_finalizes_on_sigterm(peer: Peer, launch: 
     published = {CLOCK: N_MESSAGES // CLOCK_EVERY, JOINT_STATES: N_MESSAGES, EFFORT_COMMANDS: N_MESSAGES}
     with RosbagsReader(bag) as reader:
         connections = {c.topic: c for c in reader.connections}
-        assert {t: c.msgtype for t, c in connections.items()} == SUITE_TOPICS
+        assert {t: c.msgtype for t, c in connections.items()} == suite_topics([foot_wrench_topic("foot")])
         assert {t: connections[t].msgcount for t in published} == published
         qos = {t: c.ext.offered_qos_profiles[0] for t, c in connections.items()}
         assert qos[GAINS].durability.name == "TRANSIENT_LOCAL" and qos[GAINS].depth == 1

@@ -89,7 +89,7 @@ class Peer:
         node.create_subscription(Clock, interfaces.CLOCK, lambda m: self.clocks.append(ns(m.clock)), RELIABLE)
         node.create_subscription(WrenchStamped, interfaces.PUSH_APPLIED,
                                  lambda m: self.applied.__setitem__(ns(m.header.stamp), m), RELIABLE)
-        node.create_subscription(WrenchStamped, interfaces.FOOT_WRENCH,
+        node.create_subscription(WrenchStamped, interfaces.foot_wrench_topic('foot'),
                                  lambda m: self.feet.__setitem__(ns(m.header.stamp), m), RELIABLE)
         node.create_subscription(DiagnosticArray, interfaces.DIAGNOSTICS,
                                  lambda m: self.statuses.extend(m.status), RELIABLE)
@@ -314,11 +314,13 @@ class TestLockstep:
         assert float({kv.key: kv.value for kv in loop.values}['late_periods']) >= 1
 
     def test_loop_statistics_status(self, peer: Peer) -> None:
-        """The 1 Hz 'simulator/loop' status reports latency percentiles and the real-time factor."""
+        """The 1 Hz 'simulator/loop' status reports latency percentiles, the real-time factor and the
+        contact phase (the feet on the ground: the sagittal model's one bolted foot)."""
         mark = len(peer.statuses)
         status = peer.wait_status(OK, 'lockstep', name='simulator/loop', after=mark)
         values = {kv.key: kv.value for kv in status.values}
         assert values.pop('event') == 'summary'
+        assert values.pop('phase') == 'foot'
         values = {key: float(value) for key, value in values.items()}
         assert 0 < values['latency_p50_ms'] <= values['latency_p99_ms'] <= values['latency_max_ms']
         assert values['real_time_factor'] > 0 and values['latency_samples'] > 10

@@ -30,7 +30,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from balance_ros.core.control.law import control_torque, effort_bounds
 from balance_ros.core.control.gain_table import load_table
 from balance_ros.core.io.interfaces import (
-    DESIRED_STATE, DIAGNOSTICS, EFFORT_COMMANDS, FOOT_WRENCH, GAINS, JOINT_STATES, gain_labels,
+    DESIRED_STATE, DIAGNOSTICS, EFFORT_COMMANDS, GAINS, JOINT_STATES, foot_wrench_topic, gain_labels,
 )
 from balance_ros.core.model.robot import RobotModel
 from balance_ros.core.control.safety import (
@@ -89,7 +89,7 @@ class Peer:
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.joint_states = self.node.create_publisher(JointState, JOINT_STATES, RELIABLE)
-        self.wrench = self.node.create_publisher(WrenchStamped, FOOT_WRENCH, RELIABLE)
+        self.wrench = self.node.create_publisher(WrenchStamped, foot_wrench_topic('foot'), RELIABLE)
         self.gains = self.node.create_publisher(Float64MultiArray, GAINS, LATCHED)
         self.desired = self.node.create_publisher(JointState, DESIRED_STATE, LATCHED)
         self.commands: list[Received] = []

@@ -14,6 +14,7 @@ from balance_ros.core.io.recording import load_push_schedule
 from balance_ros.tools.demo import REPO, run_scenario
 
 BAGS = ("impulse_series", "constant_series", "mixed_sequence")
+FOOT = interfaces.foot_wrench_topic("foot")
 
 
 @pytest.fixture(scope="module", params=BAGS)
@@ -39,10 +40,10 @@ def test_run_bag_reads_back_with_rosbags(scenario: tuple) -> None:
     with Reader(Path(bag)) as reader:
         topics = {c.topic: c.msgtype for c in reader.connections}
         counts = {c.topic: c.msgcount for c in reader.connections}
-    assert topics == interfaces.SUITE_TOPICS
+    assert topics == interfaces.suite_topics([FOOT])
     states = counts[interfaces.JOINT_STATES]
     assert states > 500
-    for topic in (interfaces.FOOT_WRENCH, interfaces.PUSH_APPLIED, interfaces.CLOCK):
+    for topic in (FOOT, interfaces.PUSH_APPLIED, interfaces.CLOCK):
         assert abs(counts[topic] - states) <= 1, (topic, counts[topic], states)
     # the estimator and controller answer every state (the last may be cut by the shutdown)
     for topic in (interfaces.PUSH_ESTIMATE, interfaces.EFFORT_COMMANDS, interfaces.DESIRED_STATE):
@@ -65,15 +66,17 @@ def test_suite_matches_the_core_chain(scenario: tuple) -> None:
 
     from balance_ros.core.control.closed_loop import replay_bag
     from balance_ros.core.control.gain_table import load_table
+    from balance_ros.core.model.contact_robot import load_robot
     from balance_ros.core.model.robot import load_model
 
     name, _, run, summary, _ = scenario
     model = load_model(REPO / "urdf" / "sagittal.urdf")
+    robot = load_robot(REPO / "config" / "models" / "sagittal.yaml")
     tables = [load_table(REPO / "gain_tables" / f"sagittal_{k}.json", model) for k in ("impulse", "constant")]
     first_request = load_push_schedule(REPO / "bags" / name)[0].stamp_ns * 1e-9
     first_push = run.push_time[np.flatnonzero(np.abs(run.push_force) > 0)[0]]
     start = round(first_push - first_request, 2)
-    offline = replay_bag(model, *tables, REPO / "bags" / name, start=start, tail=1.0)
+    offline = replay_bag(robot, *tables, REPO / "bags" / name, start=start, tail=1.0)
     common = min(len(offline.time), len(run.state_time))
     np.testing.assert_allclose(run.state_time[:common], offline.time[:common], atol=1e-9)
     np.testing.assert_allclose(run.positions[:common], offline.positions[:common], atol=1e-6)

@@ -21,8 +21,11 @@ def test_every_parameter_is_a_settings_field_with_its_default(repo_root: Path) -
     doc = yaml.safe_load((repo_root / "config" / "sagittal.yaml").read_text())
     common = doc["/**"]["ros__parameters"]
     robot = {f.name: f.default for f in dataclasses.fields(RobotSettings)}
-    assert set(common) == {"use_sim_time", *robot}
+    unset = {name for name, default in robot.items() if default == ()}
+    assert set(common) == {"use_sim_time", *robot} - unset
     for name, default in robot.items():
+        if name in unset:
+            continue
         assert common[name] == (list(default) if isinstance(default, tuple) else default)
     for node, cls in NODE_SETTINGS.items():
         fields = {f.name: f for f in dataclasses.fields(cls) if f.name not in robot}

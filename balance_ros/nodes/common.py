@@ -14,7 +14,7 @@ import sys
 import typing
 from collections.abc import Callable, Iterable
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -25,6 +25,10 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from balance_ros.core.errors import BalanceError, ConfigError
+from balance_ros.core.settings import RobotSettings
+
+if TYPE_CHECKING:
+    from balance_ros.core.model.contact_robot import ContactRobot
 
 T = TypeVar("T")
 
@@ -95,6 +99,19 @@ def resolve_path(path: str) -> Path:
     return candidate if candidate.is_absolute() else package_root() / candidate
 
 
+def load_model(settings: RobotSettings) -> ContactRobot:
+    """The robot of the ``model`` parameter, with the ``joints`` and ``foot_wrench_topics``
+    parameters checked against it (ConfigError naming the parameter)."""
+    # Imported here: the model needs Pinocchio, which the recorder and the player never load.
+    from balance_ros.core.model.contact_robot import load_robot
+    from balance_ros.core.model.joints import JointOrder
+
+    robot = load_robot(resolve_path(settings.model))
+    JointOrder(robot.joint_names, settings.joints, "parameter 'joints'")
+    settings.foot_topics([c.name for c in robot.contacts])
+    return robot
+
+
 class Diagnostics:
     """Publishes a node's health on /diagnostics: each problem once when it starts and once
     when it clears (an episode), plus a 1 Hz (wall-clock) summary of what is active.
@@ -111,16 +128,19 @@ class Diagnostics:
         node.create_timer(1.0, self._summary, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def problem(self, key: str, level: int, message: str, **values: Any) -> None:
-        """Report a problem; repeated reports of an active problem are not republished."""
+        """Report a problem (level OK: a notable state, such as a foot off the ground, logged at
+        info); repeated reports of an active problem are not republished."""
         if key in self._active:
             return
         self._active[key] = (level, message)
         self.episodes[key] = self.episodes.get(key, 0) + 1
-        # rclpy refuses one call site logging at two severities: keep the two calls apart
+        # rclpy refuses one call site logging at two severities: keep the calls apart
         if level >= ERROR:
             self._node.get_logger().error(f"{key}: {message}")
-        else:
+        elif level >= WARN:
             self._node.get_logger().warning(f"{key}: {message}")
+        else:
+            self._node.get_logger().info(f"{key}: {message}")
         self._publish([(level, f"{key}: {message}", {"event": "start", **values})])
 
     def clear(self, key: str, message: str = "recovered") -> None:

@@ -23,9 +23,11 @@ from balance_ros.core.io import interfaces
 from balance_ros.core.errors import BalanceError, ConfigError
 from balance_ros.core.control.gain_table import load_table
 from balance_ros.core.io.interfaces import PushEstimate
-from balance_ros.core.model.robot import load_model
+from balance_ros.core.model.robot import load_model as load_fixed_base
 from balance_ros.core.control.scheduling import GainScheduler, Schedule, SchedulerSettings
-from balance_ros.nodes.common import LATCHED, RELIABLE, WARN, Diagnostics, read_settings, resolve_path, run
+from balance_ros.nodes.common import (
+    LATCHED, RELIABLE, WARN, Diagnostics, load_model, read_settings, resolve_path, run,
+)
 
 
 class GainSchedulerNode(Node):
@@ -34,7 +36,7 @@ class GainSchedulerNode(Node):
     def __init__(self) -> None:
         super().__init__("gain_scheduler")
         st = read_settings(self, SchedulerSettings)
-        model = load_model(resolve_path(st.urdf), st.push_frame)
+        model = load_fixed_base(load_model(st).spec.urdf)
         self._scheduler = GainScheduler(model, st, load_table(resolve_path(st.impulse_table), model),
                                         load_table(resolve_path(st.constant_table), model))
         self._labels = interfaces.gain_labels(st.joints, self._scheduler.state_names)

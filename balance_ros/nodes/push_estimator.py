@@ -22,8 +22,8 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from balance_ros.core.io import interfaces
 from balance_ros.core.errors import BalanceError
 from balance_ros.core.estimation.observer import EstimatorSettings, PushEstimator, StampPairer, joint_state_arrays
-from balance_ros.core.model.robot import load_model
-from balance_ros.nodes.common import RELIABLE, WARN, Diagnostics, read_settings, resolve_path, run
+from balance_ros.core.model.robot import load_model as load_fixed_base
+from balance_ros.nodes.common import RELIABLE, WARN, Diagnostics, load_model, read_settings, run
 
 STATE, WRENCH = 0, 1
 """Sides of the stamp pairer."""
@@ -39,7 +39,9 @@ class PushEstimatorNode(Node):
     def __init__(self) -> None:
         super().__init__("push_estimator")
         self.settings = read_settings(self, EstimatorSettings)
-        model = load_model(resolve_path(self.settings.urdf), self.settings.push_frame)
+        robot = load_model(self.settings)
+        model = load_fixed_base(robot.spec.urdf)
+        foot_topic = self.settings.foot_topics([c.name for c in robot.contacts])[0]
         self._joints = model.joint_names
         self._estimator = PushEstimator(model, self.settings)
         self._pairer = StampPairer()
@@ -47,7 +49,7 @@ class PushEstimatorNode(Node):
         self._estimate = self.create_publisher(Float64MultiArray, interfaces.PUSH_ESTIMATE, RELIABLE)
         self._wrench = self.create_publisher(WrenchStamped, interfaces.PUSH_ESTIMATE_WRENCH, RELIABLE)
         self.create_subscription(JointState, interfaces.JOINT_STATES, self._on_joint_state, RELIABLE)
-        self.create_subscription(WrenchStamped, interfaces.FOOT_WRENCH, self._on_wrench, RELIABLE)
+        self.create_subscription(WrenchStamped, foot_topic, self._on_wrench, RELIABLE)
 
     def _on_joint_state(self, msg: JointState) -> None:
         self._add(STATE, msg)

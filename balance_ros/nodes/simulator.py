@@ -1,7 +1,10 @@
 """The simulator node: Pinocchio physics of the robot, owner of /clock (docs/nodes.md).
 
-Each control period it publishes /clock, /foot/wrench, /push/applied and last /joint_states,
-all stamped with the sim time t_k.  In ``lockstep`` mode it then waits for the first command
+The robot is the ``model`` parameter's model file, on its feet (core.dynamics.simulation).  Each
+control period it publishes /clock, one WrenchStamped per foot (``foot_wrench_topics``, default
+/<contact name>/wrench: /foot/wrench for the sagittal foot; frame_id the foot's frame, about the
+sole centre), /push/applied and last /joint_states (the controlled joints: rad or m, rad/s or m/s,
+N·m or N), all stamped with the sim time t_k.  In ``lockstep`` mode it then waits for the first command
 on /effort_controller/commands that arrives after that (at most ``lockstep_timeout`` wall
 seconds, else it holds the last command and reports "controller late"), and steps one period;
 /clock advances only when a period is stepped.  Lockstep starts once a controller is there (a
@@ -13,7 +16,9 @@ Behaviour on bad input (each a /diagnostics episode, the node keeps going): a co
 wrong size or with non-finite values is ignored (the last good one stays, and in lockstep it
 does not end the wait); a push request that is not a horizontal force at a height on the body,
 or is stamped before the last applied push, is ignored; one stamped in the past is applied at
-once ("push late").  A fall is an ERROR ('fell: …'); the robot stays frozen until
+once ("push late").  A foot leaving the ground is an OK-level /diagnostics episode ('<foot> lifted',
+from the lift-off to the touchdown); the phase (the feet on the ground) is the key-value ``phase``
+of the 1 Hz 'simulator/loop' status.  A fall is an ERROR ('fell: …'); the robot stays frozen until
 /simulator/reset.  Commands received between a reset and the next published state were computed
 for the old state and are discarded (in lockstep the period is held at zero torque, so the next
 state is the rest state).
@@ -49,9 +54,8 @@ from std_srvs.srv import Trigger
 
 from balance_ros.core.io import interfaces
 from balance_ros.core.errors import ConfigError
-from balance_ros.core.model.robot import load_model
 from balance_ros.core.dynamics.simulation import LoopStatistics, Sample, Simulation, SimulatorSettings
-from balance_ros.nodes.common import ERROR, OK, RELIABLE, WARN, Diagnostics, read_settings, resolve_path, run
+from balance_ros.nodes.common import ERROR, OK, RELIABLE, WARN, Diagnostics, load_model, read_settings, run
 
 LOOP_STATUS = "simulator/loop"
 """Name of the 1 Hz /diagnostics status with the loop's latency and real-time factor."""
@@ -86,9 +90,10 @@ class SimulatorNode(Node):
         super().__init__("simulator", parameter_overrides=[Parameter("use_sim_time", Parameter.Type.BOOL, False)])
         self.add_on_set_parameters_callback(self._keep_wall_time)
         self.settings = read_settings(self, SimulatorSettings)
-        self._engine = Simulation(load_model(resolve_path(self.settings.urdf), self.settings.push_frame),
-                                  self.settings)
+        robot = load_model(self.settings)
+        self._engine = Simulation(robot, self.settings)
         self._order = self._engine.order
+        self._contacts = robot.contacts
         self._diagnostics = Diagnostics(self)
         self._stats = LoopStatistics(self.settings.latency_window)
         self._lock = threading.Condition()
@@ -101,7 +106,8 @@ class SimulatorNode(Node):
         self._report_signal = self.create_guard_condition(self._drain_reports)
 
         self._clock_pub = self.create_publisher(Clock, interfaces.CLOCK, RELIABLE)
-        self._wrench_pub = self.create_publisher(WrenchStamped, interfaces.FOOT_WRENCH, RELIABLE)
+        self._wrench_pubs = [self.create_publisher(WrenchStamped, topic, RELIABLE)
+                             for topic in self.settings.foot_topics([c.name for c in robot.contacts])]
         self._push_pub = self.create_publisher(WrenchStamped, interfaces.PUSH_APPLIED, RELIABLE)
         self._joint_pub = self.create_publisher(JointState, interfaces.JOINT_STATES, RELIABLE)
         self._loop_pub = self.create_publisher(DiagnosticArray, interfaces.DIAGNOSTICS, RELIABLE)
@@ -190,10 +196,12 @@ class SimulatorNode(Node):
         with self._lock:
             values = self._stats.summary()
             values["sim_time"] = self._engine.time
+            phase = self._engine.sample().phase
         status = DiagnosticStatus(level=OK, name=LOOP_STATUS, message=self._status,
                                   hardware_id="balance_ros")
         status.values = [KeyValue(key="event", value="summary")] + [
-            KeyValue(key=k, value=f"{v:.6g}") for k, v in values.items()]
+            KeyValue(key=k, value=f"{v:.6g}") for k, v in values.items()] + [
+            KeyValue(key="phase", value=",".join(c.name for c in self._contacts if c.name in phase))]
         array = DiagnosticArray(status=[status])
         array.header.stamp = self.get_clock().now().to_msg()
         self._loop_pub.publish(array)
@@ -225,9 +233,11 @@ class SimulatorNode(Node):
         return sample
 
     def _publish(self, sample: Sample) -> None:
-        """/clock, /foot/wrench, /push/applied, then /joint_states, all at the sample's time."""
+        """/clock, each foot's wrench, /push/applied, then /joint_states, all at the sample's time."""
         self._clock_pub.publish(Clock(clock=stamp(sample.time)))
-        self._wrench_pub.publish(wrench_message(sample.time, "foot", sample.ground.force, sample.ground.moment))
+        for contact, publisher in zip(self._contacts, self._wrench_pubs):
+            reaction = sample.reactions[contact.name]
+            publisher.publish(wrench_message(sample.time, contact.spec.frame, reaction.force, reaction.moment))
         self._push_pub.publish(wrench_message(sample.time, "world", sample.push_force, sample.push_moment))
         msg = JointState(name=list(self._order.names), position=self._order.from_model(sample.position).tolist(),
                          velocity=self._order.from_model(sample.velocity).tolist(),
@@ -237,7 +247,10 @@ class SimulatorNode(Node):
         self._joint_pub.publish(msg)
 
     def _after_publish(self, sample: Sample, fall_reported: bool) -> bool:
-        """Report a new fall; stop at the end of ``duration``.  Returns whether a fall is reported."""
+        """Report contact events and a new fall; stop at the end of ``duration``.  Returns whether a
+        fall is reported."""
+        for when, event in sample.events:
+            self._report(self._contact_report(when, event))
         if sample.fall is not None and not fall_reported:
             self._report(self._sync_fall)
         duration = self.settings.duration
@@ -281,6 +294,15 @@ class SimulatorNode(Node):
             if late == answered:
                 late = not answered
                 self._report(self._late_report(late))
+
+    def _contact_report(self, when: float, event: str) -> Callable[[], None]:
+        """A foot's lift-off starts its 'lifted' episode, its touchdown ends it."""
+        kind, _, foot = event.partition(":")
+        key = f"{foot} lifted"
+        if kind == "lift_off":
+            return lambda: self._diagnostics.problem(key, OK, f"off the ground from t = {when:.3f} s",
+                                                     foot=foot, time=when)
+        return lambda: self._diagnostics.clear(key, f"touched down at t = {when:.3f} s")
 
     def _late_report(self, late: bool) -> Callable[[], None]:
         if late:

@@ -22,10 +22,12 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from balance_ros.core.control.gain_table import load_table
-from balance_ros.core.io.interfaces import DESIRED_STATE, EFFORT_COMMANDS, FOOT_WRENCH, GAINS, JOINT_STATES
-from balance_ros.core.model.robot import load_model
+from balance_ros.core.io.interfaces import DESIRED_STATE, EFFORT_COMMANDS, GAINS, JOINT_STATES
+from balance_ros.core.model.robot import load_model as load_fixed_base
 from balance_ros.core.control.safety import ControllerSettings, Output, Problem, SafeController, startup_schedule
-from balance_ros.nodes.common import ERROR, LATCHED, RELIABLE, WARN, Diagnostics, read_settings, resolve_path, run
+from balance_ros.nodes.common import (
+    ERROR, LATCHED, RELIABLE, WARN, Diagnostics, load_model, read_settings, resolve_path, run,
+)
 
 
 def _seconds(stamp: Time) -> float:
@@ -38,7 +40,9 @@ class TorqueController(Node):
     def __init__(self) -> None:
         super().__init__("torque_controller")
         settings = read_settings(self, ControllerSettings)
-        model = load_model(resolve_path(settings.urdf), settings.push_frame)
+        robot = load_model(settings)
+        model = load_fixed_base(robot.spec.urdf)
+        foot_topic = settings.foot_topics([c.name for c in robot.contacts])[0]
         table = load_table(resolve_path(settings.startup_table), model)
         self._core = SafeController(settings, model, startup_schedule(table, model))
         self._diagnostics = Diagnostics(self)
@@ -46,7 +50,7 @@ class TorqueController(Node):
         self._commands = self.create_publisher(Float64MultiArray, EFFORT_COMMANDS, RELIABLE)
         # Messages ready together are taken in subscription creation order: a period's foot
         # wrench, gains and desired state before its joint state.
-        self.create_subscription(WrenchStamped, FOOT_WRENCH, self._on_wrench, RELIABLE)
+        self.create_subscription(WrenchStamped, foot_topic, self._on_wrench, RELIABLE)
         self.create_subscription(Float64MultiArray, GAINS, self._on_gains, LATCHED)
         self.create_subscription(JointState, DESIRED_STATE, self._on_desired, LATCHED)
         self.create_subscription(JointState, JOINT_STATES, self._on_joint_state, RELIABLE)

@@ -17,9 +17,11 @@ base:
   # definite; the bolted foot never moves, so it changes neither the motion nor the reactions.
   armature: 1.0
 contacts:
-  # The sole half-extent is the 50 Nm ankle cap over body weight (50 / (48.966 x 9.81) m), as the
-  # fixed-base sagittal code derives it (RobotModel.foot_limits).
-  - {name: foot, frame: foot, half_length: 0.104088, half_width: 0.104088, friction: 1.0, unilateral: false}
+  # The sole half-extent is the 50 Nm ankle cap over body weight (50 / (48.966 x 9.81) m, to full
+  # precision), as the fixed-base sagittal code derives it (RobotModel.foot_limits): the per-foot
+  # clip (law.foot_bounds, lever x normal force) is then the paper's 50 Nm x load.
+  - {name: foot, frame: foot, half_length: 0.10408936730027529, half_width: 0.10408936730027529, friction: 1.0,
+     unilateral: false}
 joints: [ankle, hip]               # controlled joints, in effort and state order
 springs: {}
 push:

@@ -14,11 +14,12 @@ from pathlib import Path
 
 import numpy as np
 
-from balance_ros.core.control.law import control_torque, effort_bounds
+from balance_ros.core.control.law import control_torque, foot_bounds
 from balance_ros.core.estimation.observer import EstimatorSettings, PushEstimator
 from balance_ros.core.optimization.evaluation import SETTLE_DRIFT, SETTLE_VELOCITY, SETTLE_WINDOW
 from balance_ros.core.control.gain_table import GainTable
-from balance_ros.core.model.robot import RobotModel
+from balance_ros.core.model.contact_robot import ContactRobot
+from balance_ros.core.model.robot import load_model
 from balance_ros.core.io.recording import PushRequest, load_push_schedule
 from balance_ros.core.control.scheduling import GainScheduler, SchedulerSettings
 from balance_ros.core.dynamics.simulation import Simulation, SimulatorSettings
@@ -48,34 +49,36 @@ class ClosedLoopRun:
 
 
 def run_closed_loop(
-    model: RobotModel, impulse_table: GainTable, constant_table: GainTable,
+    robot: ContactRobot, impulse_table: GainTable, constant_table: GainTable,
     requests: tuple[PushRequest, ...], duration: float, cop_margin: float = 0.95,
     estimator: EstimatorSettings | None = None, scheduler: SchedulerSettings | None = None,
 ) -> ClosedLoopRun:
     """Run the chain for ``duration`` seconds with push requests (stamps in ns of sim time)."""
-    joints = model.joint_names
-    sim = Simulation(model, SimulatorSettings(joints=joints))
+    model = load_model(robot.spec.urdf, robot.spec.push_frame)
+    joints = robot.joint_names
+    sim = Simulation(robot, SimulatorSettings(joints=joints))
     push_estimator = PushEstimator(model, replace(estimator or EstimatorSettings(), joints=joints))
     gain_scheduler = GainScheduler(model, replace(scheduler or SchedulerSettings(), joints=joints),
                                    impulse_table, constant_table)
     for request in requests:
         sim.request(request.stamp_ns * 1e-9, request.force, request.torque)
     times, positions, velocities, torques, pushes, estimates = [], [], [], [], [], []
-    foot = model.foot_limits()
+    levers = robot.foot_levers()
     foot_ok = True
     sample = sim.sample()
     while sample.time < duration - 1e-9 and sample.fall is None:
+        ground = sample.reactions[robot.contacts[0].name]
         estimate = push_estimator.update(sample.time, sample.position, sample.velocity, sample.effort,
-                                         sample.ground.force, sample.ground.moment)
+                                         ground.force, ground.moment)
         schedule = gain_scheduler.schedule(estimate)
         state = np.concatenate([sample.position, sample.velocity])
-        bounds = effort_bounds(model.effort_limit, model.foot_joint_mask,
-                               sample.ground.normal / model.weight, cop_margin)
+        normals = np.array([sample.reactions[c.name].normal for c in robot.contacts])
+        bounds = foot_bounds(robot.effort_limit, levers, normals, cop_margin)
         tau = control_torque(schedule.gains, state, schedule.desired, bounds)
         times.append(sample.time)
         positions.append(sample.position)
         velocities.append(sample.velocity)
-        foot_ok &= bool(np.all(sample.ground.foot_violations(foot) <= 0))
+        foot_ok &= all(bool(np.all(sample.reactions[c.name].foot_violations(c.limits) <= 0)) for c in robot.contacts)
         torques.append(tau)
         pushes.append(sample.push_force[0])
         estimates.append(estimate.force * np.cos(estimate.direction))
@@ -85,10 +88,10 @@ def run_closed_loop(
                          np.array(pushes), np.array(estimates), foot_ok, sample.fall)
 
 
-def replay_bag(model: RobotModel, impulse_table: GainTable, constant_table: GainTable, bag: Path,
+def replay_bag(robot: ContactRobot, impulse_table: GainTable, constant_table: GainTable, bag: Path,
                start: float = 1.0, tail: float = 2.0, cop_margin: float = 0.95) -> ClosedLoopRun:
     """Replay a push bag offline, its time zero at ``start`` s, running ``tail`` s past its end."""
     offset = int(round(start * 1e9))
     requests = tuple(r.shifted(offset) for r in load_push_schedule(bag))
     duration = requests[-1].stamp_ns * 1e-9 + tail
-    return run_closed_loop(model, impulse_table, constant_table, requests, duration, cop_margin)
+    return run_closed_loop(robot, impulse_table, constant_table, requests, duration, cop_margin)

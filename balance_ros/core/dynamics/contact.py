@@ -25,6 +25,7 @@ import numpy as np
 import pinocchio as pin
 
 from balance_ros.core.dynamics.rigid import GroundReaction
+from balance_ros.core.errors import ModelError
 from balance_ros.core.model.contact_robot import ContactRobot, Phase
 from balance_ros.core.model.robot import PushPoint
 
@@ -36,6 +37,9 @@ BAUMGARTE_KP = 400.0
 """Baumgarte stiffness (1/s²) pulling a foot back onto its anchor."""
 BAUMGARTE_KD = 40.0
 """Baumgarte damping (1/s): critically damped with BAUMGARTE_KP."""
+PLACEMENT_TOLERANCE = 1e-12
+"""Largest placement error (m, rad) of a foot put on its anchor by :meth:`ContactDynamics.configuration_on`."""
+PLACEMENT_ITERATIONS = 20
 
 
 @dataclass(frozen=True)
@@ -67,7 +71,7 @@ class StepResult:
     events: tuple[str, ...]
 
 
-def _flat_on_ground(placement: pin.SE3) -> pin.SE3:
+def flat_on_ground(placement: pin.SE3) -> pin.SE3:
     """A placement moved onto the ground plane (z = 0) and levelled, keeping x, y and yaw."""
     x_axis = placement.rotation[:, 0]
     yaw = float(np.arctan2(x_axis[1], x_axis[0]))
@@ -103,6 +107,40 @@ class ContactDynamics:
         pin.framesForwardKinematics(self._model, self._data, q)
         return pin.SE3(self._data.oMf[self.robot.contact(name).frame_id])
 
+    def configuration_on(self, joint_positions: np.ndarray, name: str, anchor: pin.SE3) -> np.ndarray:
+        """Full configuration (nq,) with these joint positions (nu,) and the base placed so that a
+        foot's frame sits on ``anchor`` (Gauss–Newton on the base joints; exact for a foot pose the
+        base can reach, as any pose in a planar model's plane).
+
+        Raises ModelError when the base cannot put the foot there (residual above 1e-9).
+        """
+        robot = self.robot
+        q = robot.full_configuration(joint_positions)
+        base, frame = robot.base_index, robot.contact(name).frame_id
+        for _ in range(PLACEMENT_ITERATIONS):
+            pin.framesForwardKinematics(self._model, self._data, q)
+            error = anchor.actInv(self._data.oMf[frame])
+            residual = pin.log6(error).vector
+            if np.max(np.abs(residual)) < PLACEMENT_TOLERANCE:
+                return q
+            pin.computeJointJacobians(self._model, self._data, q)
+            jacobian = pin.Jlog6(error) @ pin.getFrameJacobian(self._model, self._data, frame, pin.LOCAL)[:, base]
+            q[base] -= np.linalg.lstsq(jacobian, residual, rcond=None)[0]
+        raise ModelError(f"{robot.spec.path}: the base cannot put foot {name!r} on its ground placement at "
+                         f"joint positions {np.asarray(joint_positions).tolist()} (residual "
+                         f"{np.max(np.abs(residual)):.3g})")
+
+    def velocity_on(self, q: np.ndarray, joint_velocities: np.ndarray, name: str) -> np.ndarray:
+        """Full velocity (nv,) with these joint velocities (nu,) and the base velocity that keeps a
+        foot's frame still (least squares over its 6-D velocity)."""
+        robot = self.robot
+        v = np.zeros(robot.nv)
+        v[robot.v_index] = joint_velocities
+        pin.computeJointJacobians(self._model, self._data, q)
+        jacobian = pin.getFrameJacobian(self._model, self._data, robot.contact(name).frame_id, pin.LOCAL)
+        v[robot.base_index] = np.linalg.lstsq(jacobian[:, robot.base_index], -jacobian @ v, rcond=None)[0]
+        return v
+
     # --- forces -------------------------------------------------------------------------------
     def push_torque(self, q: np.ndarray, force_world: np.ndarray, point: PushPoint | None) -> np.ndarray:
         """Generalised force (nv,) of a world force (3,) at a body point: J_pᵀ f."""
@@ -111,7 +149,7 @@ class ContactDynamics:
         pin.computeJointJacobians(self._model, self._data, q)
         jac = pin.getJointJacobian(self._model, self._data, point.joint_id, pin.LOCAL_WORLD_ALIGNED)
         lever = self._data.oMi[point.joint_id].rotation @ point.local_point
-        return jac[:3].T @ force_world + jac[3:].T @ np.cross(lever, force_world)
+        return jac[:3].T @ force_world + jac[3:].T @ (pin.skew(lever) @ force_world)  # np.cross costs 15 µs
 
     def generalized_force(
         self, q: np.ndarray, v: np.ndarray, efforts: np.ndarray, force_world: np.ndarray, point: PushPoint | None,
@@ -191,7 +229,7 @@ class ContactDynamics:
             sinking = pin.getFrameVelocity(self._model, self._data, contact.frame_id, pin.LOCAL_WORLD_ALIGNED).linear[2]
             if placement.translation[2] <= 0.0 and sinking <= 0.0:
                 landed.append(contact.name)
-                anchors = anchors + ((contact.name, _flat_on_ground(pin.SE3(placement))),)
+                anchors = anchors + ((contact.name, flat_on_ground(pin.SE3(placement))),)
         if landed:
             phase = phase | frozenset(landed)
             v, _ = self.impact(q, v, phase, anchors)

@@ -1,14 +1,20 @@
-"""The simulator's engine (ROS-free): Pinocchio physics under a held command and scheduled pushes.
+"""The simulator's engine (ROS-free): a robot on its feet under a held command and scheduled pushes.
 
-The engine integrates the model with :meth:`Dynamics.step` (semi-implicit Euler, the same
-physics as :mod:`balance_ros.core.optimization.rollout`) at ``physics_dt``, holding the last command.
+The engine integrates any :class:`ContactRobot` with :class:`ContactDynamics` (every foot a weld
+while on the ground, lift-off when a normal force would turn negative, rigid touchdown; the
+sagittal model's bolted foot never lifts) at ``physics_dt``, holding the last command (efforts of
+the controlled joints, the lateral knees' forces included, clipped to the URDF effort limits).
 Pushes arrive as wrenches with the sim time they apply from (docs/nodes.md): each is applied
 exactly at its stamp, at physics-step resolution (from the first physics step that starts at
 or after the stamp), and held until the next one.
 
-A fall (a joint outside its URDF position limits, or a non-finite state) freezes the robot
-where it fell: positions stay, velocities read zero, the foot wrench keeps its last value;
-time and the push schedule go on, and :meth:`Simulation.reset` brings it back to rest.
+Rest (the start, and after :meth:`Simulation.reset`): every foot on the ground at the rest
+posture (upright unless ``initial_positions``), at rest, holding the upright efforts of
+:class:`Statics` (zero for the sagittal model; the lateral knees carry their share of the weight).
+
+A fall (a controlled joint outside its URDF position limits, or a non-finite state) freezes the
+robot where it fell: positions stay, velocities read zero, the foot wrenches keep their last
+values; time and the push schedule go on, and :meth:`Simulation.reset` brings it back to rest.
 
 Everything is in model joint order; :class:`JointOrder` maps a message's joint order to it.
 """
@@ -19,15 +25,18 @@ import bisect
 import math
 from collections import deque
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from balance_ros.core.dynamics.rigid import Dynamics, GroundReaction
+from balance_ros.core.dynamics.contact import ContactDynamics, ContactState, flat_on_ground
+from balance_ros.core.dynamics.rigid import GroundReaction
 from balance_ros.core.errors import BalanceError, ConfigError
 from balance_ros.core.io.interfaces import PushWrench
+from balance_ros.core.model.contact_robot import ContactRobot, Phase
 from balance_ros.core.model.joints import JointOrder
-from balance_ros.core.model.robot import PushPoint, RobotModel
+from balance_ros.core.model.robot import PushPoint
+from balance_ros.core.optimization.statics import Statics
 from balance_ros.core.settings import RobotSettings, positive, require, setting
 
 MODES = ("lockstep", "realtime")
@@ -38,6 +47,12 @@ STAMP_TOLERANCE = 1e-6
 
 WRENCH_TOLERANCE = 1e-6
 """Relative mismatch allowed between a push request and the horizontal push it encodes."""
+
+LINE_TOLERANCE = 1e-3
+"""Largest distance (m) between a push's line of action and the body point it is applied at."""
+
+REST_TOLERANCE = 1e-6
+"""Largest height (m) or tilt (rad) of a foot off the ground accepted at the rest posture."""
 
 
 @dataclass(frozen=True)
@@ -53,7 +68,8 @@ class SimulatorSettings(RobotSettings):
         1.0, "wall seconds to wait for a command before applying the last one ('controller late')",
     )
     initial_positions: tuple[float, ...] = setting(
-        (), "rest posture at start and on reset (rad), one per joint in `joints` order; empty: upright",
+        (), "rest posture at start and on reset (rad or m), one per joint in `joints` order, every foot on "
+            "the ground; empty: upright",
     )
     duration: float = setting(0.0, "stop after this much sim time (s) and exit; 0: run until stopped")
     min_subscribers: int = setting(
@@ -115,45 +131,70 @@ class RequestOutcome:
 
 @dataclass(frozen=True)
 class Sample:
-    """What the simulator publishes at a period boundary (model joint order).
+    """What the simulator publishes at a period boundary (model joint order, model contact order).
 
-    ``effort`` is the torque applied in the last physics step; ``ground`` the foot's ground
-    reaction at the last physics step of the period (what a foot F/T sensor last read);
-    ``push_force``/``push_moment`` the push in force from ``time`` on (ground truth).
+    ``position``, ``velocity``, ``effort`` (nu,) are the controlled joints' (rad or m, rad/s or
+    m/s, N·m or N); ``effort`` is the actuator effort applied in the last physics step (the
+    passive springs' forces are not in it).  ``reactions`` maps every foot, in the model file's
+    contact order, to its ground reaction at the last physics step of the period (what its F/T
+    sensor last read: foot frame, about the sole centre; zero off the ground); ``phase`` the feet
+    on the ground; ``events`` the contact events (time, ``'lift_off:<foot>'`` or
+    ``'touchdown:<foot>'``) of the period that ends here; ``push_force``/``push_moment`` the push
+    in force from ``time`` on (ground truth, moment about the sole origin).
     """
 
     time: float
     position: np.ndarray
     velocity: np.ndarray
     effort: np.ndarray
-    ground: GroundReaction
+    reactions: dict[str, GroundReaction]
+    phase: Phase
+    events: tuple[tuple[float, str], ...]
     push_force: np.ndarray
     push_moment: np.ndarray
     fall: str | None
 
 
 class Simulation:
-    """The robot on its bolted foot under a held command and scheduled pushes."""
+    """The robot on its feet under a held command and scheduled pushes."""
 
-    def __init__(self, model: RobotModel, settings: SimulatorSettings) -> None:
-        self.model = model
+    def __init__(self, robot: ContactRobot, settings: SimulatorSettings) -> None:
+        self.robot = robot
         self.settings = settings
-        self.order = JointOrder(model.joint_names, settings.joints, "parameter 'joints'")
-        self._dynamics = Dynamics(model)
+        self.order = JointOrder(robot.joint_names, settings.joints, "parameter 'joints'")
+        self._dynamics = ContactDynamics(robot)
         self._dt = settings.physics_dt
         self._substeps = settings.substeps
-        self._n = model.nq
-        self._middle = (model.position_upper + model.position_lower) / 2
-        self._half_range = (model.position_upper - model.position_lower) / 2
+        self._n = robot.nu
+        self._middle = (robot.position_upper + robot.position_lower) / 2
+        self._half_range = (robot.position_upper - robot.position_lower) / 2
         rest = (self.order.to_model(settings.initial_positions) if settings.initial_positions
-                else np.zeros(model.nq))
-        require(bool(np.all(rest > model.position_lower) and np.all(rest < model.position_upper)),
+                else np.zeros(robot.nu))
+        require(bool(np.all(rest > robot.position_lower) and np.all(rest < robot.position_upper)),
                 "initial_positions", settings.initial_positions,
-                f"must lie inside the joint limits {model.position_lower.tolist()} .. {model.position_upper.tolist()}")
-        self._rest = np.concatenate([rest, np.zeros(model.nq)])
+                f"must lie inside the joint limits {robot.position_lower.tolist()} .. {robot.position_upper.tolist()}")
+        self._rest = self._rest_state(rest)
+        self._rest_effort = Statics(robot).upright.efforts
         self._steps = 0
         self._last_stamp = 0.0
         self.reset()
+
+    def _rest_state(self, joint_positions: np.ndarray) -> ContactState:
+        """Every foot on the ground at a posture: the push contact on its upright anchor, the
+        others where they then stand (ConfigError unless they stand flat on the ground)."""
+        robot, dynamics = self.robot, self._dynamics
+        upright = dynamics.standing_state()
+        push_contact = robot.spec.push_contact
+        q = dynamics.configuration_on(joint_positions, push_contact, upright.anchor(push_contact))
+        anchors = []
+        for contact in robot.contacts:
+            placement = dynamics.foot_placement(q, contact.name)
+            flat = flat_on_ground(placement)
+            error = float(np.max(np.abs(flat.actInv(placement).homogeneous - np.eye(4))))
+            require(error < REST_TOLERANCE, "initial_positions", self.settings.initial_positions,
+                    f"foot {contact.name!r} is not flat on the ground at this posture (off by {error:.3g})")
+            anchors.append((contact.name, flat))
+        return ContactState(q, np.zeros(robot.nv), robot.all_contacts, tuple(anchors))
 
     @property
     def time(self) -> float:
@@ -171,31 +212,34 @@ class Simulation:
         return self._fall
 
     def reset(self) -> None:
-        """Back to rest (the initial posture, zero velocity, zero command), pushes and fall cleared.
+        """Back to rest (the rest posture, every foot down, zero velocity, the upright efforts),
+        pushes and fall cleared.
 
         Time goes on; push requests stamped before the reset are rejected from then on.
         """
-        self._x = self._rest.copy()
-        self._command = np.zeros(self.model.nq)
+        self._state = self._rest
+        self._command = self._rest_effort.copy()
         self._applied = self._command
         self._push = _NO_PUSH
         self._queue: list[_Queued] = []
+        self._events: list[tuple[float, str]] = []
         self._last_stamp = max(self._last_stamp, self.time)
         self._fall: str | None = None
-        q, v = self._x[:self.model.nq], self._x[self.model.nq:]
-        a = self._dynamics.acceleration(q, v, self._command, _NO_PUSH.force, None)
-        self._ground = self._dynamics.ground_reaction(q, v, a, _NO_PUSH.force, None)
+        tau = self._dynamics.generalized_force(self._state.q, self._state.v, self._command, _NO_PUSH.force, None)
+        _, _, wrenches = self._dynamics.solve(self._state, tau)
+        self._reactions = {c.name: GroundReaction(wrenches[c.name][:3], wrenches[c.name][3:])
+                           for c in self.robot.contacts}
 
-    def clip_command(self, torque: np.ndarray) -> np.ndarray:
-        """Torques (model order) clipped to the URDF effort limits; ConfigError unless n finite values."""
-        torque = np.asarray(torque, dtype=float)
-        if torque.shape != (self._n,) or not np.all(np.isfinite(torque)):
-            raise ConfigError(f"command must be {self._n} finite torques, got {torque.tolist()}")
-        return np.clip(torque, -self.model.effort_limit, self.model.effort_limit)
+    def clip_command(self, effort: np.ndarray) -> np.ndarray:
+        """Efforts (model order) clipped to the URDF effort limits; ConfigError unless nu finite values."""
+        effort = np.asarray(effort, dtype=float)
+        if effort.shape != (self._n,) or not np.all(np.isfinite(effort)):
+            raise ConfigError(f"command must be {self._n} finite torques, got {effort.tolist()}")
+        return np.clip(effort, -self.robot.effort_limit, self.robot.effort_limit)
 
-    def command(self, torque: np.ndarray) -> None:
-        """Hold these torques (model order, see :meth:`clip_command`) from the next physics step."""
-        self._command = self.clip_command(torque)
+    def command(self, effort: np.ndarray) -> None:
+        """Hold these efforts (model order, see :meth:`clip_command`) from the next physics step."""
+        self._command = self.clip_command(effort)
 
     def request(self, stamp: float, force: Sequence[float], moment: Sequence[float]) -> RequestOutcome:
         """Schedule a push wrench from sim time ``stamp`` (0: now) until the next request.
@@ -230,18 +274,21 @@ class Simulation:
 
     def step(self) -> None:
         """One physics step under the held command and the push in force."""
+        if self.at_period_boundary:
+            self._events = []
         if self._fall is None:
-            push, n = self._push, self._n
-            x, a = self._dynamics.step(self._x, self._command, push.force, push.point, self._dt)
+            push = self._push
+            result = self._dynamics.step(self._state, self._command, push.force, push.point, self._dt)
             self._applied = self._command
-            self._fall = self._fall_reason(x)
-            if self._fall is None or np.all(np.isfinite(x)):
+            self._fall = self._fall_reason(result.state)
+            if self._fall is None or self._finite(result.state):
                 if (self._steps + 1) % self._substeps == 0:
-                    self._ground = self._dynamics.ground_reaction(
-                        self._x[:n], self._x[n:], a, push.force, push.point)
-                self._x = x
+                    self._reactions = result.reactions
+                self._state = result.state
+                when = self.time + self._dt
+                self._events += [(when, event) for event in result.events]
             if self._fall is not None:
-                self._x[n:] = 0.0
+                self._state = replace(self._state, v=np.zeros(self.robot.nv))
         self._steps += 1
         while self._queue and self._queue[0].step <= self._steps:
             queued = self._queue.pop(0)
@@ -255,10 +302,11 @@ class Simulation:
         return self.sample()
 
     def sample(self) -> Sample:
-        """The current state, applied torque, last foot wrench and push in force."""
-        n = self.model.nq
-        return Sample(self.time, self._x[:n].copy(), self._x[n:].copy(), self._applied.copy(),
-                      self._ground, self._push.force, self._push.moment, self._fall)
+        """The current state, applied efforts, last foot wrenches, phase, events and push in force."""
+        robot, state = self.robot, self._state
+        return Sample(self.time, state.q[robot.q_index].copy(), state.v[robot.v_index].copy(), self._applied.copy(),
+                      dict(self._reactions), state.phase, tuple(self._events), self._push.force,
+                      self._push.moment, self._fall)
 
     def _apply(self, stamp: float, push: _Push) -> None:
         self._push = push
@@ -278,19 +326,28 @@ class Simulation:
                               f"at a height (moment about the sole origin (0, 0, h) x F)")
         if wrench.force == 0.0:
             return _NO_PUSH
-        return _Push(expected_f, expected_m, self.model.push_point(wrench.height))
+        point = self.robot.push_point(wrench.height)
+        miss = self.robot.line_miss(point, expected_f)
+        if miss > LINE_TOLERANCE:
+            raise ConfigError(f"a push in direction {wrench.direction:.4f} rad at {wrench.height:.4f} m misses "
+                              f"the body by {miss:.4f} m (the model moves in another plane)")
+        return _Push(expected_f, expected_m, point)
 
-    def _fall_reason(self, x: np.ndarray) -> str | None:
-        n, model = self._n, self.model
-        q = x[:n]
-        if (np.abs(q - self._middle) <= self._half_range).all() and np.isfinite(x[n:]).all():
+    @staticmethod
+    def _finite(state: ContactState) -> bool:
+        return bool(np.all(np.isfinite(state.q)) and np.all(np.isfinite(state.v)))
+
+    def _fall_reason(self, state: ContactState) -> str | None:
+        robot = self.robot
+        q = state.q[robot.q_index]
+        if (np.abs(q - self._middle) <= self._half_range).all() and self._finite(state):
             return None
         when = f"at t = {self.time + self._dt:.3f} s"
-        if not np.all(np.isfinite(x)):
-            return f"non-finite state {x.tolist()} {when}"
-        i = int(np.argmax((q < model.position_lower) | (q > model.position_upper)))
-        return (f"joint '{model.joint_names[i]}' at {q[i]:.4f} rad left its limits "
-                f"[{model.position_lower[i]}, {model.position_upper[i]}] {when}")
+        if not self._finite(state):
+            return f"non-finite state {robot.controller_state(state.q, state.v).tolist()} {when}"
+        i = int(np.argmax((q < robot.position_lower) | (q > robot.position_upper)))
+        return (f"joint '{robot.joint_names[i]}' at {q[i]:.4f} left its limits "
+                f"[{robot.position_lower[i]}, {robot.position_upper[i]}] {when}")
 
 
 class LoopStatistics:

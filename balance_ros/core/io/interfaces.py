@@ -11,6 +11,7 @@ with its field names.  Nodes only convert these to and from messages.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -20,7 +21,7 @@ from balance_ros.core.model.push import PushKind
 
 CLOCK = "/clock"
 JOINT_STATES = "/joint_states"
-FOOT_WRENCH = "/foot/wrench"
+WRENCH_STAMPED = "geometry_msgs/msg/WrenchStamped"
 PUSH_REQUEST = "/push/request"
 PUSH_APPLIED = "/push/applied"
 PUSH_ESTIMATE = "/push/estimate"
@@ -34,17 +35,28 @@ RESET_SERVICE = "/simulator/reset"
 SUITE_TOPICS: dict[str, str] = {
     CLOCK: "rosgraph_msgs/msg/Clock",
     JOINT_STATES: "sensor_msgs/msg/JointState",
-    FOOT_WRENCH: "geometry_msgs/msg/WrenchStamped",
-    PUSH_REQUEST: "geometry_msgs/msg/WrenchStamped",
-    PUSH_APPLIED: "geometry_msgs/msg/WrenchStamped",
+    PUSH_REQUEST: WRENCH_STAMPED,
+    PUSH_APPLIED: WRENCH_STAMPED,
     PUSH_ESTIMATE: "std_msgs/msg/Float64MultiArray",
-    PUSH_ESTIMATE_WRENCH: "geometry_msgs/msg/WrenchStamped",
+    PUSH_ESTIMATE_WRENCH: WRENCH_STAMPED,
     GAINS: "std_msgs/msg/Float64MultiArray",
     DESIRED_STATE: "sensor_msgs/msg/JointState",
     EFFORT_COMMANDS: "std_msgs/msg/Float64MultiArray",
     DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
 }
-"""Every topic of the suite and its type: what the recorder records by default."""
+"""Every topic of the suite but the feet's, and its type (:func:`suite_topics` adds the feet)."""
+
+
+def foot_wrench_topic(contact: str) -> str:
+    """The default wrench topic of a foot: ``/<contact name>/wrench`` (``/foot/wrench`` for the sagittal foot)."""
+    return f"/{contact}/wrench"
+
+
+def suite_topics(foot_topics: Sequence[str]) -> dict[str, str]:
+    """Every topic of a suite whose feet publish on ``foot_topics``, and its type."""
+    topics = dict(SUITE_TOPICS)
+    topics.update((topic, WRENCH_STAMPED) for topic in foot_topics)
+    return topics
 
 
 @dataclass(frozen=True)

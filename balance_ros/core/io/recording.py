@@ -28,11 +28,18 @@ from balance_ros.core.io.bag_io import (
     serialize,
 )
 from balance_ros.core.errors import BagError, BalanceError, ConfigError
-from balance_ros.core.io.interfaces import DESIRED_STATE, GAINS, PUSH_REQUEST, SUITE_TOPICS, PushWrench
+from balance_ros.core.io.interfaces import (
+    DESIRED_STATE,
+    GAINS,
+    PUSH_REQUEST,
+    SUITE_TOPICS,
+    WRENCH_STAMPED,
+    PushWrench,
+    foot_wrench_topic,
+)
 from balance_ros.core.model.push import IMPULSE_DURATION, Push, PushKind
 from balance_ros.core.settings import positive, require, setting
 
-WRENCH_STAMPED = SUITE_TOPICS[PUSH_REQUEST]
 PUSH_FRAME = "world"
 """Frame of every push request (forces in the world frame, moments about the sole origin)."""
 NS = 1_000_000_000
@@ -68,10 +75,11 @@ def offered_qos(topic: str) -> QosProfile:
 
 
 def parse_topics(entries: tuple[str, ...] | None) -> dict[str, str]:
-    """Topic name -> type from the recorder's ``topics`` parameter; empty or None: every suite topic.
+    """Topic name -> type from the recorder's ``topics`` parameter; empty or None: every suite topic
+    but the feet's wrenches (their names depend on the model: give them with their type).
 
     An entry is a suite topic (``/joint_states``) or any topic with its type
-    (``/my/topic:std_msgs/msg/Float64``).
+    (``/my/topic:std_msgs/msg/Float64``, ``/left_foot/wrench:geometry_msgs/msg/WrenchStamped``).
     """
     if not entries:
         return dict(SUITE_TOPICS)
@@ -114,8 +122,9 @@ class RecorderSettings:
                                          "the current directory")
     overwrite: bool = setting(False, "replace an existing bag at output (anything else there is refused)")
     topics: tuple[str, ...] | None = setting(
-        tuple(SUITE_TOPICS), "topics to record: suite topic names, or '/name:pkg/msg/Type' for "
-                             "others; an empty list records every suite topic")
+        (*SUITE_TOPICS, f"{foot_wrench_topic('foot')}:{WRENCH_STAMPED}"),
+        "topics to record: suite topic names, or '/name:pkg/msg/Type' for others (the feet's wrenches); an "
+        "empty list records every suite topic but the feet's wrenches")
 
     def __post_init__(self) -> None:
         require(isinstance(self.output, str) and self.output.strip() != "", "output", self.output,

@@ -110,6 +110,27 @@ class ContactRobot:
         return tuple(f"{j}.position" for j in self.joint_names) + tuple(f"{j}.velocity" for j in self.joint_names)
 
     @property
+    def base_index(self) -> np.ndarray:
+        """Configuration (= velocity) indices of the unactuated base joints (one degree of freedom each)."""
+        return np.array([self.pin_model.joints[self.pin_model.getJointId(j.name)].idx_v
+                         for j in self.spec.base_joints], dtype=int)
+
+    @property
+    def sole_origin(self) -> np.ndarray:
+        """The sole origin (3,, world): the midpoint of the feet's sole centres at upright, on the ground.
+
+        A push request's moment is taken about this point (docs/nodes.md), and push heights are
+        heights above the ground under it: a push (size, height h, direction) is the force F at
+        the line through ``sole_origin + (0, 0, h)`` along F.
+        """
+        data = self.pin_model.createData()
+        pin.framesForwardKinematics(self.pin_model, data, self.q_neutral)
+        centres = np.array([data.oMf[c.frame_id].translation for c in self.contacts])
+        origin = centres.mean(axis=0)
+        origin[2] = 0.0
+        return origin
+
+    @property
     def all_contacts(self) -> Phase:
         """The phase with every foot on the ground (the standing phase)."""
         return frozenset(c.name for c in self.contacts)
@@ -208,6 +229,15 @@ class ContactRobot:
                 local = np.asarray(data.oMi[segment.joint_id].actInv(world), dtype=float)
                 return PushPoint(segment.joint_id, self._body_name(segment.joint_id), local, float(height))
         raise ModelError(f"{self.spec.path}: no body of the push chain reaches height {height:.4f} m")
+
+    def line_miss(self, point: PushPoint, force_world: np.ndarray) -> float:
+        """Distance (m) of a body point at upright from the line of action of a push at its height:
+        the line through ``sole_origin + (0, 0, height)`` along the horizontal force (3,)."""
+        data = self.pin_model.createData()
+        pin.forwardKinematics(self.pin_model, data, self.q_neutral)
+        offset = data.oMi[point.joint_id].act(point.local_point) - self.sole_origin - [0.0, 0.0, point.height]
+        along = np.asarray(force_world, dtype=float) / np.linalg.norm(force_world)
+        return float(np.linalg.norm(offset - (offset @ along) * along))
 
     def _push_chain(self, data: pin.Data) -> list[_Segment]:
         """Straight pieces from the push contact's sole up to the push frame, bottom first."""

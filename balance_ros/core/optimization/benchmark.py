@@ -27,10 +27,11 @@ import numpy as np
 from balance_ros.core.control.closed_loop import run_closed_loop
 from balance_ros.core.optimization.config import load_optimize_config
 from balance_ros.core.optimization.equilibrium import equilibrium
-from balance_ros.core.errors import EquilibriumError, TableError
+from balance_ros.core.errors import ConfigError, EquilibriumError, TableError
 from balance_ros.core.optimization.evaluation import judge
 from balance_ros.core.control.gain_table import GainTable, load_table
 from balance_ros.core.optimization.lqr import lqr_gains
+from balance_ros.core.model.contact_robot import ContactRobot, load_robot
 from balance_ros.core.model.robot import RobotModel
 from balance_ros.core.io.interfaces import PushWrench
 from balance_ros.core.model.push import Push, PushKind, force_profile
@@ -182,7 +183,7 @@ def suite_recovers(bench: Bench, push: Push, criterion: str) -> bool:
     requests = [PushRequest.of(int(start * 1e9), PushWrench(push.force, push.height, push.direction))]
     if math.isfinite(push.length):
         requests.append(PushRequest.of(int(round((start + push.length) * 1e9)), PushWrench(0.0, 0.0, 0.0)))
-    run = run_closed_loop(bench.factory.model, bench.tables[PushKind.IMPULSE], bench.tables[PushKind.CONSTANT],
+    run = run_closed_loop(bench.robot, bench.tables[PushKind.IMPULSE], bench.tables[PushKind.CONSTANT],
                           tuple(requests), start + SETTLE_HORIZON, bench.factory.settings.cop_margin)
     return run.recovered if criterion == "paper" else run.recovered and run.foot_ok
 
@@ -194,6 +195,8 @@ class Bench:
     factory: RolloutFactory
     tables: dict[PushKind, GainTable]
     controllers: dict[str, Controller]
+    robot: ContactRobot
+    """The same robot as the node suite runs it (its model file), for the suite column."""
 
     @property
     def head(self) -> float:
@@ -210,7 +213,15 @@ def load_bench(config_path: str | Path) -> Bench:
     controllers: dict[str, Controller] = {
         "lqr_upright": UprightLqr(factory), "lqr_equilibrium": EquilibriumLqr(factory), "scheduled": Scheduled(tables),
     }
-    return Bench(factory, tables, controllers)
+    return Bench(factory, tables, controllers, _suite_robot(config.path, model))
+
+
+def _suite_robot(config_path: Path, model: RobotModel) -> ContactRobot:
+    """The node suite's model file of the config's robot: ``models/<robot name>.yaml`` beside the config."""
+    robot = load_robot(Path(config_path).parent / "models" / f"{model.name}.yaml")
+    if robot.checksum != model.checksum:
+        raise ConfigError(f"{robot.spec.path}: its URDF {robot.spec.urdf} is not the config's {model.urdf_path}")
+    return robot
 
 
 def case_limits(bench: Bench, case: str, controller: str) -> dict[str, float]:
