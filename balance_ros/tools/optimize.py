@@ -25,12 +25,11 @@ from tqdm import tqdm
 
 from balance_ros.core.optimization.config import OptimizeConfig, TableSpec, load_optimize_config
 from balance_ros.core.errors import BalanceError
-from balance_ros.core.control.gain_table import GainTable, TableEntry, load_table
-from balance_ros.core.optimization.lqr import lqr_gains
+from balance_ros.core.control.gain_table import GainTable, ModelSpecFile, TableEntry, load_table
+from balance_ros.core.model.mirror import mirror_direction, mirror_gains
 from balance_ros.core.model.robot import file_checksum
-from balance_ros.core.optimization.optimize import gain_bounds, optimize_series, repair_height_blends
+from balance_ros.core.optimization.optimize import GainProblems, gain_bounds, optimize_series, repair_height_blends
 from balance_ros.core.model.push import IMPULSE_DURATION, Push, PushKind
-from balance_ros.core.optimization.rollout import RolloutFactory
 
 BOUND_REASON = (
     "|K| <= gain_bound_factor x the upright LQR's largest gain of the same torque row and "
@@ -41,30 +40,74 @@ BOUND_REASON = (
 
 
 @functools.cache
-def _setup(config_path: str) -> tuple[OptimizeConfig, RolloutFactory, np.ndarray, np.ndarray]:
+def _setup(config_path: str) -> tuple[OptimizeConfig, GainProblems, np.ndarray, np.ndarray]:
     config = load_optimize_config(config_path)
+    problems = config.problems()
+    model = problems.model
+    lqr = problems.lqr(Push(PushKind.IMPULSE, 0.0, model.head_height(), 0.0))
+    return config, problems, lqr, gain_bounds(lqr, config.optimizer.gain_bound_factor)
+
+
+def _mirrored(config: OptimizeConfig, spec: TableSpec) -> dict[tuple[float, float], float]:
+    """Rows (height, direction) that are the mirror images of others (-> the source direction).
+
+    For a mirror-symmetric model (its model file's ``mirror``) a row of direction α is the mirror
+    image of the row of −α at the same height when the push point lies on the mirror plane
+    (y = 0 at upright); only the source rows (the larger direction) are optimised.
+    """
+    if config.model_file is None:
+        return {}
     model = config.load_model()
-    factory = RolloutFactory(model, config.rollout)
-    head = model.push_point(model.head_height())
-    lqr = lqr_gains(factory, np.zeros(model.nx), np.zeros(3), head)
-    return config, factory, lqr, gain_bounds(lqr, config.optimizer.gain_bound_factor)
+    if not model.spec.mirror:
+        return {}
+    mirrored = {}
+    for height in spec.heights:
+        if abs(_upright_point(model, height)[1]) > 1e-9:
+            continue
+        for direction in spec.directions:
+            source = mirror_direction(direction)
+            if source > direction and any(abs(source - d) < 1e-12 for d in spec.directions):
+                mirrored[(height, direction)] = source
+    return mirrored
+
+
+def _upright_point(model, height: float) -> np.ndarray:
+    """World position (3,) at upright of the point a push at ``height`` acts on."""
+    point = model.push_point(height)
+    data = model.pin_model.createData()
+    pinocchio.forwardKinematics(model.pin_model, data, model.q_neutral)
+    return np.asarray(data.oMi[point.joint_id].act(point.local_point))
+
+
+def _mirror_rows(config: OptimizeConfig, spec: TableSpec,
+                 results: dict[tuple[PushKind, float, float], list[TableEntry]]) -> None:
+    """Fill the mirrored directions' rows from their sources' (in place)."""
+    model = config.load_model()
+    for (height, direction), source in _mirrored(config, spec).items():
+        rows = []
+        for entry in results[(spec.kind, height, source)]:
+            gains, desired, effort = mirror_gains(model, entry.gains, entry.desired, entry.u_desired)
+            rows.append(dataclasses.replace(
+                entry, direction=direction, gains=gains, desired=desired, u_desired=effort,
+                note=f"{entry.note}; mirror image of the {source:+.4f} rad entry"))
+        results[(spec.kind, height, direction)] = rows
 
 
 def _row(config_path: str, kind: str, height: float, direction: float, ticks: object,
          impulse_table: str | None) -> list[TableEntry]:
-    config, factory, _, bounds = _setup(config_path)
+    config, problems, _, bounds = _setup(config_path)
     push_kind = PushKind(kind)
     spec = config.table(push_kind)
     onset_gains = None
     if impulse_table is not None:
-        table = load_table(impulse_table, factory.model)
+        table = load_table(impulse_table, problems.model)
 
         def onset_gains(push: Push) -> np.ndarray:
             """The scheduler's running-push gains: the impulse table at the force's 0.1 s impulse."""
             return table.lookup(push.force * IMPULSE_DURATION, push.height, push.direction).gains
 
     return optimize_series(
-        factory, push_kind, list(spec.sizes), height, direction, bounds, config.optimizer,
+        problems, push_kind, list(spec.sizes), height, direction, bounds, config.optimizer,
         progress=lambda: ticks.put(1), onset_gains=onset_gains,
     )
 
@@ -77,7 +120,8 @@ def build_table(config: OptimizeConfig, kind: PushKind, workers: int, impulse_ta
     """
     specs = [config.table(kind)]
     onset = str(impulse_table) if kind is PushKind.CONSTANT and config.optimizer.onset_prefix > 0 else None
-    rows = [(spec, h, d) for spec in specs for h in spec.heights for d in spec.directions]
+    mirrored = _mirrored(config, specs[0])
+    rows = [(spec, h, d) for spec in specs for h in spec.heights for d in spec.directions if (h, d) not in mirrored]
     total = sum(len(spec.sizes) for spec, _, _ in rows)
     results: dict[tuple[PushKind, float, float], list[TableEntry]] = {}
     started = time.perf_counter()
@@ -102,20 +146,27 @@ def build_table(config: OptimizeConfig, kind: PushKind, workers: int, impulse_ta
             while not ticks.empty():
                 ticks.get()
                 bar.update()
+    _mirror_rows(config, specs[0], results)
     return _finish(config, specs[0], results, time.perf_counter() - started, onset)
 
 
 def _finish(config: OptimizeConfig, spec: TableSpec, results: dict[tuple[PushKind, float, float], list[TableEntry]],
             seconds: float, onset: str | None) -> GainTable:
-    """The last pass (gains between neighbouring rows must recover), then the table."""
-    _, factory, _, bounds = _setup(str(config.path))
+    """The last pass (gains between neighbouring rows must recover), then the table.
+
+    Mirrored directions are not checked again: they are the mirror images of checked rows.
+    """
+    _, problems, _, bounds = _setup(str(config.path))
     started = time.perf_counter()
-    with tqdm(total=len(spec.sizes) * (len(spec.heights) - 1) * len(spec.directions), unit="pair",
+    mirrored = _mirrored(config, spec)
+    directions = [d for d in spec.directions if not all((h, d) in mirrored for h in spec.heights)]
+    with tqdm(total=len(spec.sizes) * (len(spec.heights) - 1) * len(directions), unit="pair",
               desc="checking gains between rows", file=sys.stderr) as bar:
-        for direction in spec.directions:
+        for direction in directions:
             rows = {h: results[(spec.kind, h, direction)] for h in spec.heights}
-            repaired = repair_height_blends(factory, spec.kind, rows, bounds, config.optimizer, bar.update)
+            repaired = repair_height_blends(problems, spec.kind, rows, bounds, config.optimizer, bar.update)
             results.update({(spec.kind, h, direction): entries for h, entries in repaired.items()})
+    _mirror_rows(config, spec, results)
     return _assemble(config, spec, results, seconds + time.perf_counter() - started, onset)
 
 
@@ -131,8 +182,8 @@ def _assemble(
     config: OptimizeConfig, spec: TableSpec, results: dict[tuple[PushKind, float, float], list[TableEntry]],
     seconds: float, onset_table: str | None,
 ) -> GainTable:
-    _, factory, lqr, bounds = _setup(str(config.path))
-    model = factory.model
+    _, problems, lqr, bounds = _setup(str(config.path))
+    model = problems.model
     entries = [e for h in spec.heights for d in spec.directions for e in results[(spec.kind, h, d)]]
     provenance = {
         "command": "balance-optimize " + config.path.name,
@@ -143,21 +194,36 @@ def _assemble(
         "machine": platform.platform(),
         "versions": {"casadi": casadi.__version__, "pinocchio": pinocchio.__version__, "scipy": scipy.__version__},
         "rollout": dataclasses.asdict(config.rollout),
+        "model_file": None if config.model_file is None else Path(config.model_file).name,
         "optimizer": dataclasses.asdict(config.optimizer),
         "method": "trust-region-safeguarded SLSQP on K / bound with exact CasADi gradients; "
-                  "continuation over size; LQR seeds at the equilibrium where continuation does not recover",
+                  "continuation over size; LQR seeds at the equilibrium where continuation does not recover"
+                  + ("" if config.model_file is None else
+                     "; rollouts with every foot welded, penalising what a unilateral foot could not do; "
+                     "verdicts from the simulation where feet lift and land; mirrored rows are the mirror "
+                     "images of optimised ones"),
         "onset_table": None if onset_table is None else {
             "file": Path(onset_table).name, "sha256": file_checksum(Path(onset_table))},
         "lqr_upright": lqr.tolist(),
         "gain_bounds": bounds.tolist(),
         "gain_bound_reason": BOUND_REASON,
     }
+    if config.model_file is None:
+        period, state_weight, effort_weight = (config.rollout.control_period, config.rollout.state_weight,
+                                               config.rollout.torque_weight)
+        model_spec = None
+    else:
+        period, state_weight, effort_weight = (model.spec.control_period, model.spec.state_weight,
+                                               model.spec.effort_weight)
+        provenance["mirrored_rows"] = [{"height": h, "direction": d, "mirror_of_direction": src}
+                                       for (h, d), src in _mirrored(config, spec).items()]
+        model_spec = ModelSpecFile(model.spec.path.name, model.spec_checksum)
     return GainTable(
-        kind=spec.kind, model_name=model.name, urdf=model.urdf_path.name, urdf_sha256=model.checksum,
+        kind=spec.kind, model_name=model.name, urdf=Path(config.urdf).name, urdf_sha256=model.checksum,
         joints=model.joint_names, states=model.state_names, sizes=np.array(spec.sizes),
         heights=np.array(spec.heights), directions=np.array(spec.directions),
-        control_period=config.rollout.control_period, state_weight=config.rollout.state_weight,
-        torque_weight=config.rollout.torque_weight, provenance=provenance, entries=tuple(entries),
+        control_period=period, state_weight=tuple(state_weight), torque_weight=tuple(effort_weight),
+        provenance=provenance, entries=tuple(entries), model_spec=model_spec,
     )
 
 

@@ -19,6 +19,12 @@ joints: [left_ankle, left_knee, left_hip, waist, right_hip, right_knee, right_an
 springs:                           # passive knee spring-dampers (N/m, N s/m), paper section III
   left_knee: {stiffness: 1.0e+4, damping: 5.0e+3}
   right_knee: {stiffness: 1.0e+4, damping: 5.0e+3}
+# The model is its own mirror image across the x-z plane (left <-> right): with the legs' mirrored
+# joint axes a joint maps to its twin with the same sign, except the waist, whose roll flips. A push
+# of direction a mirrors to -a; gain tables use it to optimise one side and mirror the other.
+mirror:
+  pairs: {left_ankle: right_ankle, left_knee: right_knee, left_hip: right_hip, waist: waist}
+  flip: [waist]
 push:
   frame: head
   contact: left_foot

@@ -9,6 +9,7 @@ numbers come from Pinocchio; tests check every output against :mod:`dynamics`.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -36,8 +37,7 @@ def _skew_rotation(axis: np.ndarray, angle: ca.SX) -> ca.SX:
     return ca.SX.eye(3) + ca.sin(angle) * k + (1 - ca.cos(angle)) * (k @ k)
 
 
-def _joints(model: RobotModel) -> list[_Joint]:
-    pm = model.pin_model
+def _joints(pm: pin.Model, label: str) -> list[_Joint]:
     joints = []
     for j in range(1, pm.njoints):
         joint = pm.joints[j]
@@ -50,7 +50,7 @@ def _joints(model: RobotModel) -> list[_Joint]:
         elif np.linalg.norm(linear) > 0.5 and np.linalg.norm(angular) < 1e-12:
             axis, revolute = linear, False
         else:
-            raise ModelError(f"{model.urdf_path}: joint {pm.names[j]} is neither revolute nor prismatic")
+            raise ModelError(f"{label}: joint {pm.names[j]} is neither revolute nor prismatic")
         placement = pm.jointPlacements[j]
         inertia = pm.inertias[j]
         joints.append(
@@ -70,12 +70,20 @@ def _joints(model: RobotModel) -> list[_Joint]:
 
 
 class SymbolicModel:
-    """Symbolic inverse and forward dynamics, ground reaction and push forces of a model."""
+    """Symbolic inverse and forward dynamics, ground reaction and push forces of a model.
 
-    def __init__(self, model: RobotModel) -> None:
+    ``model`` is a :class:`RobotModel` or a contact robot (anything with a ``pin_model`` of
+    one-degree-of-freedom joints); joint armatures are part of the mass matrix.
+    """
+
+    def __init__(self, model: RobotModel | Any) -> None:
         self.model = model
-        self._joints = _joints(model)
-        self.nq = model.nq
+        pm = model.pin_model
+        if pm.nq != pm.nv or pm.nq != pm.njoints - 1:
+            raise ModelError(f"{pm.name}: the CasADi transcription needs one-degree-of-freedom joints only")
+        self._joints = _joints(pm, pm.name)
+        self.nq = pm.nq
+        self._armature = np.array(pm.armature, dtype=float)
 
     def _kinematics(self, q: ca.SX) -> list[tuple[ca.SX, ca.SX]]:
         """Parent-from-joint transforms (R, p) of every joint at q (index = joint id - 1)."""
@@ -90,6 +98,17 @@ class SymbolicModel:
                 rot, trans = rot0, trans0 + rot0 @ ca.SX(joint.axis) * qi
             transforms.append((rot, trans))
         return transforms
+
+    def world_transforms(self, q: ca.SX) -> list[tuple[ca.SX, ca.SX]]:
+        """World placement (R (3 × 3), p (3,)) of every joint frame (index = joint id - 1)."""
+        world: list[tuple[ca.SX, ca.SX]] = []
+        for joint, (rot, trans) in zip(self._joints, self._kinematics(q)):
+            if joint.parent == 0:
+                world.append((rot, trans))
+            else:
+                parent_rot, parent_trans = world[joint.parent - 1]
+                world.append((parent_rot @ rot, parent_trans + parent_rot @ trans))
+        return world
 
     def world_rotations(self, q: ca.SX) -> list[ca.SX]:
         """World orientation of every joint frame."""
@@ -162,8 +181,11 @@ class SymbolicModel:
         axis = ca.SX(joint.axis)
         return (ca.SX.zeros(3), axis) if joint.revolute else (axis, ca.SX.zeros(3))
 
-    def forward(self, q: ca.SX, v: ca.SX, tau: ca.SX, fext: dict[int, ca.SX] | None = None) -> tuple[ca.SX, ca.SX]:
-        """Joint accelerations and the ground's root wrench under torques and external forces."""
+    def mass_and_bias(
+        self, q: ca.SX, v: ca.SX, fext: dict[int, ca.SX] | None = None,
+    ) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
+        """Mass matrix M (nq × nq, armature included), bias b (gravity, Coriolis, external forces),
+        and the root wrench's bias (6,) and its map from accelerations (6 × nq)."""
         bias, root_bias = self.rnea(q, v, ca.SX.zeros(self.nq), True, fext)
         columns, root_columns = [], []
         zero = ca.SX.zeros(self.nq)
@@ -173,10 +195,14 @@ class SymbolicModel:
             col, root_col = self.rnea(q, zero, unit, False)
             columns.append(col)
             root_columns.append(root_col)
-        mass = ca.horzcat(*columns)
+        mass = ca.horzcat(*columns) + ca.diag(ca.DM(self._armature))
+        return mass, bias, root_bias, ca.horzcat(*root_columns)
+
+    def forward(self, q: ca.SX, v: ca.SX, tau: ca.SX, fext: dict[int, ca.SX] | None = None) -> tuple[ca.SX, ca.SX]:
+        """Joint accelerations and the ground's root wrench under torques and external forces."""
+        mass, bias, root_bias, root_map = self.mass_and_bias(q, v, fext)
         accel = ca.solve(mass, tau - bias)
-        root = root_bias + ca.horzcat(*root_columns) @ accel
-        return accel, root
+        return accel, root_bias + root_map @ accel
 
 
 def _act_inv_motion(rot: ca.SX, trans: ca.SX, m: tuple[ca.SX, ca.SX]) -> tuple[ca.SX, ca.SX]:

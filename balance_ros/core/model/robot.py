@@ -59,6 +59,11 @@ class RobotModel:
         return len(self.joint_names)
 
     @property
+    def nu(self) -> int:
+        """Number of efforts (every joint is actuated)."""
+        return self.nq
+
+    @property
     def nx(self) -> int:
         """State size: positions then velocities."""
         return 2 * self.nq

@@ -73,6 +73,9 @@ class ModelSpec:
     physics_dt: float
     state_weight: tuple[float, ...]
     effort_weight: tuple[float, ...]
+    mirror: tuple[tuple[str, str, float], ...] = ()
+    """The model's mirror image across the x–z plane: (joint, its mirror joint, sign), one per
+    controlled joint; empty when the model is not mirror-symmetric."""
 
     @property
     def substeps(self) -> int:
@@ -173,6 +176,27 @@ def _heights(raw: Any, where: str) -> tuple[float | str, ...]:
     return tuple(h if h == "head" else _number(h, f"{where}[{i}]", positive=True) for i, h in enumerate(raw))
 
 
+def _mirror(raw: Any, where: str, joints: tuple[str, ...]) -> tuple[tuple[str, str, float], ...]:
+    if raw is None:
+        return ()
+    raw = _mapping(raw, where, ("pairs", "flip"))
+    if not isinstance(raw["pairs"], dict) or not isinstance(raw["flip"], list):
+        raise ConfigError(f"{where}: pairs must map joint -> mirror joint and flip must list joints")
+    pairs = {}
+    for a, b in raw["pairs"].items():
+        for name in (a, b):
+            if name not in joints:
+                raise ConfigError(f"{where}.pairs: {name!r} is not a controlled joint {list(joints)}")
+        pairs[a], pairs[b] = b, a
+    missing = [j for j in joints if j not in pairs]
+    if missing:
+        raise ConfigError(f"{where}.pairs: joint(s) {missing} have no mirror (a joint may mirror itself)")
+    unknown = [j for j in raw["flip"] if j not in joints]
+    if unknown:
+        raise ConfigError(f"{where}.flip: {unknown} are not controlled joints")
+    return tuple((j, pairs[j], -1.0 if j in raw["flip"] else 1.0) for j in joints)
+
+
 def load_spec(path: str | Path) -> ModelSpec:
     """Read and validate a model file (ConfigError naming the file and field)."""
     path = Path(path)
@@ -182,7 +206,8 @@ def load_spec(path: str | Path) -> ModelSpec:
         doc = yaml.safe_load(path.read_text())
     except yaml.YAMLError as exc:
         raise ConfigError(f"{path}: not valid YAML ({exc})") from exc
-    doc = _mapping(doc, str(path), ("name", "urdf", "base", "contacts", "joints", "springs", "push", "control", "cost"))
+    doc = _mapping(doc, str(path), ("name", "urdf", "base", "contacts", "joints", "springs", "push", "control", "cost"),
+                   ("mirror",))
     origin, base_joints, armature = _base(doc["base"], f"{path}: base")
     joints = _names(doc["joints"], f"{path}: joints")
     contacts = _contacts(doc["contacts"], f"{path}: contacts")
@@ -207,4 +232,5 @@ def load_spec(path: str | Path) -> ModelSpec:
         push_frame=str(push["frame"]), push_contact=str(push["contact"]),
         push_heights=_heights(push["heights"], f"{path}: push.heights"),
         control_period=period, physics_dt=physics_dt, state_weight=state_weight, effort_weight=effort_weight,
+        mirror=_mirror(doc.get("mirror"), f"{path}: mirror", joints),
     )

@@ -14,10 +14,12 @@ import numpy as np
 import yaml
 
 from balance_ros.core.errors import ConfigError
+from balance_ros.core.model.contact_robot import ContactRobot, load_robot
 from balance_ros.core.model.robot import RobotModel, load_model
-from balance_ros.core.optimization.optimize import OptimizerSettings
+from balance_ros.core.optimization.contact_rollout import ContactProblems, ContactRolloutSettings
+from balance_ros.core.optimization.optimize import FixedBaseProblems, GainProblems, OptimizerSettings
 from balance_ros.core.model.push import PushKind
-from balance_ros.core.optimization.rollout import RolloutSettings
+from balance_ros.core.optimization.rollout import RolloutFactory, RolloutSettings
 
 
 @dataclass(frozen=True)
@@ -33,19 +35,33 @@ class TableSpec:
 
 @dataclass(frozen=True)
 class OptimizeConfig:
-    """Everything ``balance-optimize`` needs."""
+    """Everything ``balance-optimize`` needs.
+
+    The robot is either a fixed-base URDF (``urdf``, ``push_frame``: the sagittal model's fast
+    rollouts, :class:`RolloutSettings`) or a contact model file (``model_file``: any model,
+    :class:`ContactRolloutSettings`, timing and cost weights from the model file).
+    """
 
     path: Path
     urdf: Path
     push_frame: str
-    rollout: RolloutSettings
+    rollout: RolloutSettings | ContactRolloutSettings
     optimizer: OptimizerSettings
     tables: tuple[TableSpec, ...]
     workers: int
+    model_file: Path | None = None
 
-    def load_model(self) -> RobotModel:
+    def load_model(self) -> RobotModel | ContactRobot:
         """The robot model named by the config."""
+        if self.model_file is not None:
+            return load_robot(self.model_file)
         return load_model(self.urdf, self.push_frame)
+
+    def problems(self) -> GainProblems:
+        """The optimiser's rollouts of the config's robot."""
+        if self.model_file is not None:
+            return ContactProblems(self.load_model(), self.rollout)
+        return FixedBaseProblems(RolloutFactory(self.load_model(), self.rollout))
 
     def table(self, kind: PushKind) -> TableSpec:
         """The spec of the table of a push kind."""
@@ -64,7 +80,8 @@ def _settings(cls: type, raw: Any, where: str) -> Any:
         raise ConfigError(f"{where}: unknown field(s) {sorted(unknown)}; known: {sorted(known)}")
     values = {}
     for name, value in raw.items():
-        values[name] = _coerce(known[name].default, value, f"{where}.{name}")
+        optional = "None" in str(known[name].type)
+        values[name] = None if value is None and optional else _coerce(known[name].default, value, f"{where}.{name}")
     try:
         return cls(**values)
     except TypeError as exc:
@@ -136,16 +153,23 @@ def load_optimize_config(path: str | Path) -> OptimizeConfig:
             raise ConfigError(f"{path}: missing section '{key}'")
     base = path.parent
     model_doc = doc["model"]
-    if not isinstance(model_doc, dict) or "urdf" not in model_doc:
-        raise ConfigError(f"{path}: model needs 'urdf'")
-    urdf = (base / model_doc["urdf"]).resolve()
-    push_frame = str(model_doc.get("push_frame", "head"))
-    model = load_model(urdf, push_frame)
-    rollout = _settings(RolloutSettings, doc["rollout"], f"{path}: rollout")
-    if len(rollout.state_weight) != model.nx or len(rollout.torque_weight) != model.nq:
-        raise ConfigError(
-            f"{path}: rollout weights need {model.nx} state and {model.nq} torque entries for {model.name}"
-        )
+    if not isinstance(model_doc, dict) or ("urdf" in model_doc) == ("file" in model_doc):
+        raise ConfigError(f"{path}: model needs either 'urdf' (fixed base) or 'file' (a model file)")
+    model_file = None
+    if "file" in model_doc:
+        model_file = (base / model_doc["file"]).resolve()
+        model = load_robot(model_file)
+        urdf, push_frame = model.spec.urdf, model.spec.push_frame
+        rollout = _settings(ContactRolloutSettings, doc["rollout"], f"{path}: rollout")
+    else:
+        urdf = (base / model_doc["urdf"]).resolve()
+        push_frame = str(model_doc.get("push_frame", "head"))
+        model = load_model(urdf, push_frame)
+        rollout = _settings(RolloutSettings, doc["rollout"], f"{path}: rollout")
+        if len(rollout.state_weight) != model.nx or len(rollout.torque_weight) != model.nq:
+            raise ConfigError(
+                f"{path}: rollout weights need {model.nx} state and {model.nq} torque entries for {model.name}"
+            )
     optimizer = _settings(OptimizerSettings, doc["optimizer"], f"{path}: optimizer")
     if not isinstance(doc["tables"], list) or not doc["tables"]:
         raise ConfigError(f"{path}: tables must be a non-empty list")
@@ -172,4 +196,4 @@ def load_optimize_config(path: str | Path) -> OptimizeConfig:
     workers = doc.get("workers", 2)
     if not isinstance(workers, int) or workers < 1:
         raise ConfigError(f"{path}: workers must be a positive integer")
-    return OptimizeConfig(path, urdf, push_frame, rollout, optimizer, tuple(tables), workers)
+    return OptimizeConfig(path, urdf, push_frame, rollout, optimizer, tuple(tables), workers, model_file)

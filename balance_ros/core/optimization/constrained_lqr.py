@@ -93,13 +93,15 @@ def linearize(dynamics: ContactDynamics, equilibrium: Equilibrium, force_world: 
 
 
 def lqr_gains(dynamics: ContactDynamics, equilibrium: Equilibrium, force_world: np.ndarray,
-              point: PushPoint | None) -> np.ndarray:
-    """K (nu × nx) of u = u_d − K(x − x_d) minimising Σ T(ΔxᵀQΔx + ΔuᵀRΔu) (model file's T, Q, R)."""
+              point: PushPoint | None, effort_scales: tuple[float, ...] | None = None) -> np.ndarray:
+    """K (nu × nx) of u = u_d − K(x − x_d) minimising Σ T(ΔxᵀQΔx + ΔuᵀRΔu) (model file's T, Q, R;
+    R's diagonal scaled per effort by ``effort_scales``, e.g. to seed another basin)."""
     spec = dynamics.robot.spec
     lin = linearize(dynamics, equilibrium, force_world, point, spec.physics_dt, spec.substeps)
     period = spec.control_period
     q = period * lin.joint_map.T @ np.diag(spec.state_weight) @ lin.joint_map
-    r = period * np.diag(spec.effort_weight)
+    scales = np.ones(dynamics.robot.nu) if effort_scales is None else np.asarray(effort_scales, dtype=float)
+    r = period * np.diag(np.asarray(spec.effort_weight) * scales)
     p = scipy.linalg.solve_discrete_are(lin.a, lin.b, q, r)
     reduced = np.linalg.solve(r + lin.b.T @ p @ lin.b, lin.b.T @ p @ lin.a)
     return reduced @ np.linalg.pinv(lin.joint_map)

@@ -19,7 +19,9 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from typing import Any, Protocol
 
+import casadi as ca
 import numpy as np
 import scipy.optimize
 
@@ -30,6 +32,92 @@ from balance_ros.core.optimization.lqr import lqr_gains
 from balance_ros.core.model.robot import PushPoint
 from balance_ros.core.model.push import Push, PushKind, force_profile
 from balance_ros.core.optimization.rollout import RolloutFactory
+
+
+class GainProblems(Protocol):
+    """What the optimiser needs of a model's rollouts: the fixed-base sagittal rollouts
+    (:class:`FixedBaseProblems`) and the contact-model rollouts
+    (:class:`~balance_ros.core.optimization.contact_rollout.ContactProblems`) both serve it.
+
+    ``model`` has ``push_point(height)``, ``nx`` and ``nu``; a rollout start is whatever
+    ``starts`` returns (one column per rollout), passed back unchanged to ``objective`` and
+    ``evaluate``.
+    """
+
+    model: Any
+    control_period: float
+    periods: int
+
+    def objective(self, push_joint: int, n_initial: int) -> ca.Function:
+        """(K, x_d, u_d, starts, profile, point) -> (J, dJ/dK, cost, limit penalty, foot penalty)."""
+
+    def equilibrium(self, push: Push) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Desired state x_d (nx,), desired efforts u_d (nu,) and the force (3,) held at x_d."""
+
+    def lqr(self, push: Push, effort_scales: tuple[float, ...] | None = None) -> np.ndarray:
+        """LQR gains (nu × nx) at the push's equilibrium (effort weights scaled per effort)."""
+
+    def starts(self, push: Push, desired: np.ndarray, count: int,
+               onset: tuple[np.ndarray, float] | None) -> np.ndarray:
+        """Rollout starts: upright rest for an impulse, ``count`` postures for a constant push."""
+
+    def evaluate(self, problem: "Problem", gains: np.ndarray) -> tuple[float, Verdict]:
+        """Paper cost over the problem's rollouts and the worst verdict among them."""
+
+
+class FixedBaseProblems:
+    """The optimiser's view of the fixed-base rollouts (:class:`RolloutFactory`, one bolted foot)."""
+
+    def __init__(self, factory: RolloutFactory) -> None:
+        self.factory = factory
+        self.model = factory.model
+        self.control_period = factory.settings.control_period
+        self.periods = factory.settings.periods
+
+    def objective(self, push_joint: int, n_initial: int) -> ca.Function:
+        return self.factory.objective(push_joint, n_initial)
+
+    def equilibrium(self, push: Push) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        model = self.model
+        if push.kind is PushKind.IMPULSE:
+            return np.zeros(model.nx), np.zeros(model.nu), np.zeros(3)
+        force = push.world_force()
+        lean = equilibrium(model, force, model.push_point(push.height))
+        return np.concatenate([lean, np.zeros(model.nu)]), np.zeros(model.nu), force
+
+    def lqr(self, push: Push, effort_scales: tuple[float, ...] | None = None) -> np.ndarray:
+        desired, _, force = self.equilibrium(push)
+        factory = self.factory
+        if effort_scales is not None:
+            weights = tuple(w * k for w, k in zip(factory.settings.torque_weight, effort_scales))
+            factory = RolloutFactory(factory.model, replace(factory.settings, torque_weight=weights))
+        return lqr_gains(factory, desired, force, self.model.push_point(push.height))
+
+    def starts(self, push: Push, desired: np.ndarray, count: int,
+               onset: tuple[np.ndarray, float] | None) -> np.ndarray:
+        """Controller states: upright rest, or fractions of the lean (the first one replaced by the
+        state after the onset prefix, if any)."""
+        model = self.model
+        if push.kind is PushKind.IMPULSE:
+            return np.zeros((model.nx, 1))
+        starts = np.outer(desired, np.linspace(0.0, 1.0, count, endpoint=False))
+        starts[model.nu:] = 0.0
+        if onset is not None and onset[1] > 0:
+            profile = force_profile([push], self.control_period, self.periods)
+            before = self.factory.simulate(onset[0], np.zeros(model.nx), np.zeros(model.nx), profile,
+                                           model.push_point(push.height))
+            starts[:, 0] = before.states[:, int(round(onset[1] / self.control_period))]
+        return starts
+
+    def evaluate(self, problem: "Problem", gains: np.ndarray) -> tuple[float, Verdict]:
+        total, worst = 0.0, Verdict(True, True, "recovered")
+        for start in problem.starts.T:
+            trajectory = self.factory.simulate(gains, problem.desired, start, problem.profile, problem.point)
+            total += trajectory.cost
+            verdict = judge(self.model, trajectory)
+            if (verdict.paper, verdict.physical) < (worst.paper, worst.physical):
+                worst = verdict
+        return total, worst
 
 
 @dataclass(frozen=True)
@@ -58,6 +146,7 @@ class Problem:
     push: Push
     point: PushPoint
     desired: np.ndarray
+    desired_effort: np.ndarray
     starts: np.ndarray
     profile: np.ndarray
 
@@ -88,7 +177,7 @@ def gain_bounds(lqr: np.ndarray, factor: float) -> np.ndarray:
 
 
 def make_problem(
-    factory: RolloutFactory, push: Push, desired: np.ndarray, n_constant_starts: int,
+    problems: GainProblems, push: Push, desired: np.ndarray, desired_effort: np.ndarray, n_constant_starts: int,
     onset: tuple[np.ndarray, float] | None = None,
 ) -> Problem:
     """The rollouts that define a push's cost (paper II-C).
@@ -98,35 +187,15 @@ def make_problem(
     is what happens in the node suite: until the push has lasted longer than an impulse, the
     scheduler cannot know it is constant and schedules the impulse table's gains.
     """
-    model, st = factory.model, factory.settings
-    point = model.push_point(push.height)
-    profile = force_profile([push], st.control_period, st.periods)
-    if push.kind is PushKind.IMPULSE:
-        starts = np.zeros((model.nx, 1))
-    else:
-        fractions = np.linspace(0.0, 1.0, n_constant_starts, endpoint=False)
-        starts = np.outer(desired, fractions)
-        starts[model.nq:] = 0.0
-        if onset is not None and onset[1] > 0:
-            before = factory.simulate(onset[0], np.zeros(model.nx), np.zeros(model.nx), profile, point)
-            starts[:, 0] = before.states[:, int(round(onset[1] / st.control_period))]
-    return Problem(push, point, np.asarray(desired, dtype=float), starts, profile)
-
-
-def evaluate(factory: RolloutFactory, problem: Problem, gains: np.ndarray) -> tuple[float, Verdict]:
-    """Paper cost over the problem's rollouts and the worst verdict among them."""
-    total, worst = 0.0, Verdict(True, True, "recovered")
-    for start in problem.starts.T:
-        trajectory = factory.simulate(gains, problem.desired, start, problem.profile, problem.point)
-        total += trajectory.cost
-        verdict = judge(factory.model, trajectory)
-        if (verdict.paper, verdict.physical) < (worst.paper, worst.physical):
-            worst = verdict
-    return total, worst
+    point = problems.model.push_point(push.height)
+    profile = force_profile([push], problems.control_period, problems.periods)
+    starts = problems.starts(push, desired, n_constant_starts, onset)
+    return Problem(push, point, np.asarray(desired, dtype=float), np.asarray(desired_effort, dtype=float),
+                   starts, profile)
 
 
 def optimize_entry(
-    factory: RolloutFactory, problem: Problem, seed: np.ndarray, bounds: np.ndarray,
+    problems: GainProblems, problem: Problem, seed: np.ndarray, bounds: np.ndarray,
     settings: OptimizerSettings,
 ) -> EntryResult:
     """Safeguarded SLSQP on K/bounds from ``seed``, regularised towards it.
@@ -140,8 +209,8 @@ def optimize_entry(
     growing the region, else the region shrinks.  Once the incumbent recovers it can only
     be replaced by recovering gains.
     """
-    objective = factory.objective(problem.point.joint_id, problem.starts.shape[1])
-    args = (problem.desired, problem.starts, problem.profile, problem.point.local_point)
+    objective = problems.objective(problem.point.joint_id, problem.starts.shape[1])
+    args = (problem.desired, problem.desired_effort, problem.starts, problem.profile, problem.point.local_point)
     theta_seed = np.clip(seed / bounds, -1.0, 1.0).ravel()
     scale = max(float(objective(seed, *args)[0]), 1e-9)
     weight = settings.smoothness_weight
@@ -156,7 +225,7 @@ def optimize_entry(
         )
 
     def rank(theta: np.ndarray) -> tuple[tuple[bool, bool, float], float, Verdict]:
-        cost, verdict = evaluate(factory, problem, theta.reshape(bounds.shape) * bounds)
+        cost, verdict = problems.evaluate(problem, theta.reshape(bounds.shape) * bounds)
         return (verdict.paper, verdict.physical, -fun(theta)[0]), cost, verdict
 
     theta, (key, cost, verdict) = theta_seed, rank(theta_seed)
@@ -187,19 +256,13 @@ def _rank(result: EntryResult) -> tuple[bool, bool, float]:
     return (result.verdict.paper, result.verdict.physical, -result.cost)
 
 
-def lqr_seeds(factory: RolloutFactory, desired: np.ndarray, force: np.ndarray, point: PushPoint,
-              settings: OptimizerSettings) -> list[np.ndarray]:
+def lqr_seeds(problems: GainProblems, push: Push, settings: OptimizerSettings) -> list[np.ndarray]:
     """LQR gains at a push's equilibrium for the paper's R and each scaled R (alternative basins)."""
-    seeds = [lqr_gains(factory, desired, force, point)]
-    for scales in settings.seed_torque_scales:
-        weights = tuple(w * k for w, k in zip(factory.settings.torque_weight, scales))
-        variant = RolloutFactory(factory.model, replace(factory.settings, torque_weight=weights))
-        seeds.append(lqr_gains(variant, desired, force, point))
-    return seeds
+    return [problems.lqr(push)] + [problems.lqr(push, scales) for scales in settings.seed_torque_scales]
 
 
 def optimize_series(
-    factory: RolloutFactory, kind: PushKind, sizes: list[float], height: float, direction: float,
+    problems: GainProblems, kind: PushKind, sizes: list[float], height: float, direction: float,
     bounds: np.ndarray, settings: OptimizerSettings, progress: Callable[[], None] = lambda: None,
     onset_gains: Callable[[Push], np.ndarray] | None = None,
 ) -> list[TableEntry]:
@@ -215,8 +278,7 @@ def optimize_series(
     Size 0 gets the smallest optimised push's gains: with nothing to recover from its cost
     is zero for any gains, and for small pushes the optimum does not depend on the size.
     """
-    model = factory.model
-    point = model.push_point(height)
+    model = problems.model
     entries: list[TableEntry] = []
     previous: np.ndarray | None = None
     failures = 0
@@ -225,25 +287,21 @@ def optimize_series(
             progress()
             continue
         push = Push(kind, size, height, direction)
-        force = push.world_force()
-        if kind is PushKind.CONSTANT:
-            desired = np.concatenate([equilibrium(model, force, point), np.zeros(model.nq)])
-        else:
-            desired = np.zeros(model.nx)
-            force = np.zeros(3)
+        desired, desired_effort, _ = problems.equilibrium(push)
         onset = None
         if kind is PushKind.CONSTANT and onset_gains is not None:
             onset = (onset_gains(push), settings.onset_prefix)
-        problem = make_problem(factory, push, desired, settings.constant_initial_states, onset)
-        seeds = lqr_seeds(factory, desired, force, point, settings)
-        best = optimize_entry(factory, problem, seeds[0] if previous is None else previous, bounds, settings)
+        problem = make_problem(problems, push, desired, desired_effort, settings.constant_initial_states, onset)
+        seeds = lqr_seeds(problems, push, settings)
+        best = optimize_entry(problems, problem, seeds[0] if previous is None else previous, bounds, settings)
         if not best.verdict.physical and failures < 2:
             for seed in seeds if previous is not None else seeds[1:]:
-                candidate = optimize_entry(factory, problem, seed, bounds, settings)
+                candidate = optimize_entry(problems, problem, seed, bounds, settings)
                 best = max(best, candidate, key=_rank)
         entries.append(
             TableEntry(size, height, direction, best.gains, desired, best.cost, best.converged,
-                       best.verdict.paper, best.verdict.physical, best.verdict.reason)
+                       best.verdict.paper, best.verdict.physical, best.verdict.reason,
+                       u_desired=desired_effort)
         )
         if best.verdict.paper:
             previous, failures = best.gains, 0
@@ -252,26 +310,29 @@ def optimize_series(
         progress()
     if 0 in sizes and entries:
         first = entries[0]
+        upright, upright_effort, _ = problems.equilibrium(Push(PushKind.IMPULSE, 0.0, height, direction))
         entries.insert(0, TableEntry(
-            0.0, height, direction, first.gains, np.zeros(model.nx), 0.0, True, True, True,
+            0.0, height, direction, first.gains, upright, 0.0, True, True, True,
             f"no push: gains of the {first.size:g} push (small-push optimum is size-independent)",
+            u_desired=upright_effort,
         ))
     return entries
 
 
-def blend_recovers(factory: RolloutFactory, lower: TableEntry, upper: TableEntry,
+def blend_recovers(problems: GainProblems, lower: TableEntry, upper: TableEntry,
                    kind: PushKind, settings: OptimizerSettings) -> bool:
     """Whether the gains halfway between two entries of neighbouring heights recover the
     halfway push (the scheduler interpolates linearly between rows)."""
     height = 0.5 * (lower.height + upper.height)
     desired = 0.5 * (lower.desired + upper.desired)
-    problem = make_problem(factory, Push(kind, lower.size, height, lower.direction), desired,
+    desired_effort = 0.5 * (lower.u_desired + upper.u_desired)
+    problem = make_problem(problems, Push(kind, lower.size, height, lower.direction), desired, desired_effort,
                            settings.constant_initial_states)
-    return evaluate(factory, problem, 0.5 * (lower.gains + upper.gains))[1].paper
+    return problems.evaluate(problem, 0.5 * (lower.gains + upper.gains))[1].paper
 
 
 def repair_height_blends(
-    factory: RolloutFactory, kind: PushKind, rows: dict[float, list[TableEntry]], bounds: np.ndarray,
+    problems: GainProblems, kind: PushKind, rows: dict[float, list[TableEntry]], bounds: np.ndarray,
     settings: OptimizerSettings, progress: Callable[[], None] = lambda: None,
 ) -> dict[float, list[TableEntry]]:
     """Make gains interpolated between neighbouring rows recover (one direction's rows).
@@ -291,17 +352,17 @@ def repair_height_blends(
             progress()
             if low.size == 0 or not (low.recovered_paper and high.recovered_paper):
                 continue
-            if blend_recovers(factory, low, high, kind, settings):
+            if blend_recovers(problems, low, high, kind, settings):
                 continue
             push = Push(kind, low.size, low.height, low.direction)
-            problem = make_problem(factory, push, low.desired, settings.constant_initial_states)
-            result = optimize_entry(factory, problem, high.gains, bounds, settings)
+            problem = make_problem(problems, push, low.desired, low.u_desired, settings.constant_initial_states)
+            result = optimize_entry(problems, problem, high.gains, bounds, settings)
             repaired = TableEntry(
                 low.size, low.height, low.direction, result.gains, low.desired, result.cost,
                 result.converged, result.verdict.paper, result.verdict.physical,
                 f"{result.verdict.reason}; re-optimised from the {high.height:g} m entry so that "
-                f"gains between the rows recover")
-            if result.verdict.paper and blend_recovers(factory, repaired, high, kind, settings):
+                f"gains between the rows recover", u_desired=low.u_desired)
+            if result.verdict.paper and blend_recovers(problems, repaired, high, kind, settings):
                 rows[below][i] = repaired
             else:
                 rows[below][i] = replace(low, blend_above_recovers=False)

@@ -133,9 +133,9 @@ class RolloutFactory:
 
     @functools.cache
     def period_function(self, push_joint: int) -> ca.Function:
-        """One control period: (s, K, x_d, force, point) -> (s', cost, limits, foot, τ, margins).
+        """One control period: (s, K, x_d, u_d, force, point) -> (s', cost, limits, foot, τ, margins).
 
-        s is the state x followed by the last measured foot load.
+        s is the state x followed by the last measured foot load; the cost weighs τ − u_d.
         """
         model, st = self.model, self.settings
         n, nx = model.nq, model.nx
@@ -143,24 +143,26 @@ class RolloutFactory:
         x, load = augmented[:nx], augmented[nx]
         gains = ca.SX.sym("K", n, nx)
         desired = ca.SX.sym("xd", nx)
+        desired_effort = ca.SX.sym("ud", n)
         force = ca.SX.sym("force", 3)
         point = ca.SX.sym("point", 3)
         bounds = effort_bounds(
             ca.DM(model.effort_limit), ca.DM(model.foot_joint_mask), load, st.cop_margin, ca.fmin, ca.fmax,
         )
-        tau = control_torque(gains, x, desired, bounds, ca.fmin, ca.fmax)
-        error = x - desired
+        tau = control_torque(gains, x, desired, bounds, ca.fmin, ca.fmax, desired_effort=desired_effort)
+        error, effort_error = x - desired, tau - desired_effort
         cost = st.control_period * (
-            ca.dot(error, ca.DM(st.state_weight) * error) + ca.dot(tau, ca.DM(st.torque_weight) * tau)
+            ca.dot(error, ca.DM(st.state_weight) * error)
+            + ca.dot(effort_error, ca.DM(st.torque_weight) * effort_error)
         )
         (q, v), foot_violation, margins, load_next = self._integrate(x, tau, force, point, push_joint)
         upper, lower = ca.DM(model.position_upper), ca.DM(model.position_lower)
         limits = st.control_period * ca.sumsqr(ca.fmax(q - upper, 0) + ca.fmax(lower - q, 0))
         return ca.Function(
             f"period_{push_joint}",
-            [augmented, gains, desired, force, point],
+            [augmented, gains, desired, desired_effort, force, point],
             [ca.vertcat(q, v, load_next), cost, limits, foot_violation, tau, margins],
-            ["x", "K", "xd", "force", "point"],
+            ["x", "K", "xd", "ud", "force", "point"],
             ["x_next", "cost", "limits", "foot", "tau", "margins"],
         )
 
@@ -173,13 +175,14 @@ class RolloutFactory:
     def objective(self, push_joint: int, n_initial: int) -> ca.Function:
         """Total penalised cost over ``n_initial`` rollouts and its gradient in K.
 
-        Inputs: K (nu × nx), x_d, X0 (nx × n_initial), force profile (3 × periods), point.
+        Inputs: K (nu × nx), x_d, u_d, X0 (nx × n_initial), force profile (3 × periods), point.
         Outputs: J, dJ/dK, paper cost, limit penalty, foot penalty.
         """
         model, st = self.model, self.settings
         n, nx, periods = model.nq, model.nx, st.periods
         gains = ca.MX.sym("K", n, nx)
         desired = ca.MX.sym("xd", nx)
+        desired_effort = ca.MX.sym("ud", n)
         starts = ca.MX.sym("X0", nx, n_initial)
         profile = ca.MX.sym("profile", 3, periods)
         point = ca.MX.sym("point", 3)
@@ -188,7 +191,7 @@ class RolloutFactory:
         for i in range(n_initial):
             out = horizon(
                 x=ca.vertcat(starts[:, i], 1.0), K=ca.repmat(gains, 1, periods), xd=ca.repmat(desired, 1, periods),
-                force=profile, point=ca.repmat(point, 1, periods),
+                ud=ca.repmat(desired_effort, 1, periods), force=profile, point=ca.repmat(point, 1, periods),
             )
             cost += ca.sum2(out["cost"])
             limits += ca.sum2(out["limits"])
@@ -196,9 +199,9 @@ class RolloutFactory:
         total = cost + st.limit_penalty * limits + st.foot_penalty * foot
         return ca.Function(
             f"objective_{push_joint}_{n_initial}",
-            [gains, desired, starts, profile, point],
+            [gains, desired, desired_effort, starts, profile, point],
             [total, ca.gradient(total, gains), cost, limits, foot],
-            ["K", "xd", "X0", "profile", "point"],
+            ["K", "xd", "ud", "X0", "profile", "point"],
             ["J", "dJ", "cost", "limits", "foot"],
             _COMPILED,
         )
@@ -216,7 +219,7 @@ class RolloutFactory:
         start_augmented = ca.vertcat(start, 1.0)
         out = self._horizon_function(push_joint)(
             x=start_augmented, K=ca.repmat(gains, 1, periods), xd=ca.repmat(desired, 1, periods),
-            force=profile, point=ca.repmat(point, 1, periods),
+            ud=ca.DM.zeros(n, periods), force=profile, point=ca.repmat(point, 1, periods),
         )
         return ca.Function(
             f"simulate_{push_joint}",
