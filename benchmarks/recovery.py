@@ -1,6 +1,6 @@
 """Recovery benchmark: the largest head push each controller recovers from, against reference limits.
 
-    python benchmarks/recovery.py [--json] [--config config/optimize_sagittal.yaml]
+    python benchmarks/recovery.py [--json] [--model sagittal|lateral] [--config FILE] [--actuator-limited]
 
 Rows are push cases, columns controller × criterion ('paper': joint limits and at rest at the
 end; 'physical': also the foot's friction, no pull and centre of pressure on the sole).  Each
@@ -17,8 +17,9 @@ from typing import Any
 
 from tqdm import tqdm
 
-from balance_ros.core.optimization.benchmark import CASES, CONTROLLERS, CRITERIA, SUITE, run_benchmark
-from balance_ros.core.errors import BalanceError
+from balance_ros.core.optimization import benchmark, contact_benchmark
+from balance_ros.core.optimization.benchmark import CRITERIA
+from balance_ros.core.errors import BalanceError, ConfigError
 from balance_ros.core.model.push import PushKind
 
 # Reference limits: the largest push any controller within the same joint and torque limits
@@ -31,23 +32,46 @@ REFERENCE_LIMITS: dict[str, dict[str, float]] = {
     "constant_backward": {"paper": 40.2, "physical": 38.4},
 }
 UNITS = {PushKind.IMPULSE: "N·s", PushKind.CONSTANT: "N"}
-DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "config" / "optimize_sagittal.yaml"
+CONFIG_DIR = Path(__file__).resolve().parent.parent / "config"
+MODELS = {
+    "sagittal": (benchmark, CONFIG_DIR / "optimize_sagittal.yaml"),
+    "lateral": (contact_benchmark, CONFIG_DIR / "optimize_lateral.yaml"),
+}
+"""Each model's benchmark module (its CASES, CONTROLLERS, SUITE and runner) and config."""
+LATERAL_LIMITS = CONFIG_DIR / "reference_limits_lateral.json"
+"""The lateral model's reference limits, computed by balance-reference-limits (docs/reference_limit.md)."""
 CELL = 13
 
 
-def format_table(result: dict[str, Any]) -> str:
+def reference_limits(model: str) -> dict[str, dict[str, float]]:
+    """Per case and criterion, the largest push any controller within the same limits recovers from."""
+    if model == "sagittal":
+        return REFERENCE_LIMITS
+    if not LATERAL_LIMITS.is_file():
+        raise ConfigError(f"{LATERAL_LIMITS}: not found (make it with: balance-reference-limits "
+                          f"config/models/lateral.yaml --output {LATERAL_LIMITS})")
+    doc = json.loads(LATERAL_LIMITS.read_text())
+    try:
+        return {case: {"paper": float(v["paper"]), "physical": float(v["physical"])}
+                for case, v in doc["limits"].items()}
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ConfigError(f"{LATERAL_LIMITS}: malformed limits ({exc})") from exc
+
+
+def format_table(result: dict[str, Any], module: Any, limits: dict[str, dict[str, float]]) -> str:
     """The result as a text table: each limit with its ratio to the reference limit."""
-    columns = [(c, k) for c in (*CONTROLLERS, SUITE, "reference") for k in CRITERIA]
+    names = [c for c in (*module.CONTROLLERS, module.SUITE) if any(c in result[k] for k in module.CASES if k in result)]
+    columns = [(c, k) for c in (*names, "reference") for k in CRITERIA]
     lines = [
-        f"{'case':<18}{'unit':<5}" + "".join(f"{c:<{2 * CELL}}" for c in (*CONTROLLERS, SUITE, "reference")),
+        f"{'case':<18}{'unit':<5}" + "".join(f"{c:<{2 * CELL}}" for c in (*names, "reference")),
         " " * 23 + "".join(f"{k:<{CELL}}" for _, k in columns),
     ]
-    for case in (c for c in CASES if c in result):
-        reference = REFERENCE_LIMITS[case]
+    for case in (c for c in module.CASES if c in result):
+        reference = limits[case]
         cells = [
             f"{result[case][c][k]:5.1f} ({result[case][c][k] / reference[k]:4.0%})" for c, k in columns[:-2]
         ] + [f"{reference[k]:5.1f}" for k in CRITERIA]
-        lines.append(f"{case:<18}{UNITS[CASES[case][0]]:<5}" + "".join(f"{c:<{CELL}}" for c in cells))
+        lines.append(f"{case:<18}{UNITS[module.CASES[case][0]]:<5}" + "".join(f"{c:<{CELL}}" for c in cells))
     lines.append(f"gain tables built in {result['table_build_seconds']:.1f} s")
     return "\n".join(lines)
 
@@ -56,15 +80,31 @@ def main(argv: list[str] | None = None) -> int:
     """Run the benchmark and print the table (or one JSON object with --json)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
-    parser.add_argument("--config", type=Path, default=DEFAULT_CONFIG, help="optimisation config with the tables")
+    parser.add_argument("--model", choices=sorted(MODELS), default="sagittal", help="which model (default sagittal)")
+    parser.add_argument("--config", type=Path, help="optimisation config with the tables (default: the model's)")
+    parser.add_argument("--actuator-limited", action="store_true",
+                        help="contact models: clip efforts to the actuator limits only, not to each foot's load")
     args = parser.parse_args(argv)
+    module, default_config = MODELS[args.model]
+    config = args.config or default_config
     try:
-        with tqdm(total=len(CASES) * (len(CONTROLLERS) + 1), unit="job", desc="benchmark", file=sys.stderr) as bar:
-            result = run_benchmark(args.config, progress=bar.update)
+        limits = reference_limits(args.model)
+        jobs = len(module.CASES) * (len(module.CONTROLLERS) + 1)
+        with tqdm(total=jobs, unit="job", desc="benchmark", file=sys.stderr) as bar:
+            if args.model == "sagittal":
+                if args.actuator_limited:
+                    raise ConfigError("--actuator-limited is for contact models (the sagittal clip is the paper's)")
+                result = module.run_benchmark(config, progress=bar.update)
+            else:
+                result = module.run_contact_benchmark(
+                    config, progress=bar.update, cop_margin=None if args.actuator_limited else "config")
     except BalanceError as exc:
         print(f"recovery: {exc}", file=sys.stderr)
         return 2
-    print(json.dumps({**result, "limits": REFERENCE_LIMITS}, indent=1) if args.json else format_table(result))
+    if args.json:
+        print(json.dumps({**result, "limits": limits, "actuator_limited": args.actuator_limited}, indent=1))
+    else:
+        print(format_table(result, module, limits))
     return 0
 
 

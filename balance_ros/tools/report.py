@@ -1,9 +1,13 @@
-"""balance-report: the paper's sagittal figures from the shipped gain tables.
+"""balance-report: the paper's figures from the shipped gain tables.
 
-Writes, as PNG: the constant-push gains against signed push size (paper Fig. 2), the
+Sagittal (default): as PNG, the constant-push gains against signed push size (paper Fig. 2), the
 scheduled controller's responses to impulses and to constant pushes at the head (Figs. 3
 and 4), and the fall boundary for constant head pushes forward and backward (the sagittal
 counterpart of Fig. 10), by the scheduled controller and the upright LQR.
+
+Lateral (``--model lateral``): the scheduled controller's left-leg joints and torso against time
+for impulses (paper Fig. 7) and constant pushes (Fig. 8) at the head, at the paper's sizes where
+the robot recovers from them and, where it does not, at sizes spread up to the largest it does.
 """
 
 from __future__ import annotations
@@ -18,17 +22,25 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.ticker import FuncFormatter
 
-from balance_ros.core.optimization.benchmark import CRITERIA, Bench, case_limits, load_bench, run_push
+from balance_ros.core.control.contact_loop import judge_contact_run, run_contact_loop
+from balance_ros.core.optimization import contact_benchmark
+from balance_ros.core.optimization.benchmark import CRITERIA, SETTLE_HORIZON, Bench, case_limits, load_bench, run_push
+from balance_ros.core.optimization.contact_benchmark import ContactBench, load_contact_bench
 from balance_ros.core.errors import BalanceError
 from balance_ros.core.optimization.evaluation import judge
 from balance_ros.core.control.gain_table import GainTable
 from balance_ros.core.model.robot import RobotModel
-from balance_ros.core.model.push import Push, PushKind
+from balance_ros.core.model.push import Push, PushKind, force_profile
 
 IMPULSE_SIZES = (2.5, 5.0, 8.0, 10.0, 11.0)
 """Impulses (N·s) of paper Fig. 3."""
 CONSTANT_SIZES = (10.0, 20.0, 30.0, 35.0, 40.0)
 """Constant pushes (N) of paper Fig. 4."""
+LATERAL_PAPER_SIZES = {PushKind.IMPULSE: (15.0, 30.0, 45.0, 60.0, 75.0),
+                       PushKind.CONSTANT: (15.0, 30.0, 45.0, 60.0, 75.0, 90.0)}
+"""Head pushes (N·s, N) of paper Figs. 7 and 8 (lateral model)."""
+LATERAL_JOINTS = ("left_ankle", "left_knee", "left_hip", "waist")
+"""What paper Figs. 7 and 8 show: the left leg's joints and the torso (the waist joint)."""
 UNITS = {PushKind.IMPULSE: "N·s", PushKind.CONSTANT: "N"}
 BOUNDARY_CONTROLLERS = {"scheduled": "scheduled", "lqr_upright": "upright LQR"}
 DPI = 120
@@ -167,6 +179,71 @@ def fall_boundary_figure(bench: Bench) -> Figure:
     return figure
 
 
+def lateral_sizes(bench: ContactBench, kind: PushKind) -> tuple[tuple[float, ...], str]:
+    """The paper's sizes the scheduled controller recovers from (paper criterion); where fewer
+    than three do, five sizes spread up to the largest recovered one.  Also a note saying which
+    of the paper's sizes do not recover."""
+    direction = contact_benchmark.CASES[f"{kind.value}_left"][1]
+    controller = bench.controllers["scheduled"]
+    paper = LATERAL_PAPER_SIZES[kind]
+    recovered = [size for size in paper
+                 if contact_benchmark.recovers(bench, controller, Push(kind, size, bench.head, direction), "paper")]
+    failed = [size for size in paper if size not in recovered]
+    note = (f"paper sizes not recovered: {', '.join(f'{s:g}' for s in failed)} {UNITS[kind]}" if failed
+            else "every paper size recovers")
+    if len(recovered) >= 3:
+        return tuple(recovered), note
+    top = contact_benchmark.case_limits(bench, f"{kind.value}_left", "scheduled")["paper"]
+    return tuple(round(top * f, 1) for f in (0.2, 0.4, 0.6, 0.8, 1.0)), note
+
+
+def lateral_trajectories_figure(bench: ContactBench, kind: PushKind, sizes: tuple[float, ...], note: str) -> Figure:
+    """Left-leg joints and the torso (waist) under the scheduled controller for leftward head
+    pushes of ``sizes`` (paper Figs. 7 and 8); a push the robot does not recover from is dashed."""
+    robot = bench.problems.model
+    dynamics, upright = bench.problems.statics.dynamics, bench.problems.statics.upright.state
+    direction = contact_benchmark.CASES[f"{kind.value}_left"][1]
+    joints = [robot.joint_names.index(j) for j in LATERAL_JOINTS if j in robot.joint_names]
+    figure = Figure(figsize=(4.5 * len(joints), 4.2), layout="constrained")
+    axes = figure.subplots(1, len(joints), sharex=True, squeeze=False)[0]
+    periods = int(round(SETTLE_HORIZON / robot.spec.control_period))
+    for index, size in enumerate(sizes):
+        push = Push(kind, size, bench.head, direction)
+        gains, desired, effort = bench.controllers["scheduled"](push)
+        run = run_contact_loop(dynamics, gains, desired, effort,
+                               force_profile([push], robot.spec.control_period, periods),
+                               robot.push_point(push.height), upright, bench.cop_margin)
+        verdict = judge_contact_run(robot, run)
+        lifts = sum(event.startswith("lift_off") for _, event in run.events)
+        label = f"{size:g} {UNITS[kind]}" + ("" if verdict.paper else " (falls)") + (f", {lifts} lift-off" if lifts else "")
+        for ax, joint in zip(axes, joints):
+            ax.plot(run.time, run.states[joint], color=f"C{index}", ls="-" if verdict.paper else "--", label=label)
+    for ax, joint in zip(axes, joints):
+        name = robot.joint_names[joint]
+        prismatic = name.endswith("knee")
+        ax.set_title(name.replace("_", " "))
+        ax.set_ylabel(f"{'d' if prismatic else 'θ'} ({'m' if prismatic else 'rad'})")
+        ax.set_xlabel("time since the push began (s)")
+        ax.axhline(0.0, color="0.7", lw=0.6)
+        ax.grid(alpha=0.3)
+    what = "impulses" if kind is PushKind.IMPULSE else "constant pushes"
+    figure.legend(*axes[0].get_legend_handles_labels(), title="push to the left at the head",
+                  loc="outside lower center", ncols=len(sizes))
+    figure.suptitle(f"Lateral model, scheduled controller: {what} at the head ({note})")
+    return figure
+
+
+def write_lateral_figures(bench: ContactBench, output_dir: Path) -> list[Path]:
+    """Paper Figs. 7 and 8 for the lateral model; returns the paths written."""
+    output_dir.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for kind, name in ((PushKind.IMPULSE, "fig7_lateral_impulse_trajectories.png"),
+                       (PushKind.CONSTANT, "fig8_lateral_constant_trajectories.png")):
+        sizes, note = lateral_sizes(bench, kind)
+        paths.append(_save(lateral_trajectories_figure(bench, kind, sizes, note), output_dir / name))
+    return paths
+
+
 def write_figures(bench: Bench, output_dir: Path) -> list[Path]:
     """Write every figure into ``output_dir``; returns the paths written."""
     output_dir.mkdir(parents=True, exist_ok=True)
@@ -183,13 +260,19 @@ def write_figures(bench: Bench, output_dir: Path) -> list[Path]:
 def main(argv: list[str] | None = None) -> int:
     """Command-line entry point."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--config", type=Path, default=Path("config/optimize_sagittal.yaml"),
-                        help="optimisation config naming the model and the tables (default: %(default)s)")
+    parser.add_argument("--model", choices=("sagittal", "lateral"), default="sagittal",
+                        help="which model's figures (default: %(default)s)")
+    parser.add_argument("--config", type=Path,
+                        help="optimisation config naming the model and the tables (default: config/optimize_<model>.yaml)")
     parser.add_argument("--output-dir", type=Path, default=Path("out/figures"),
                         help="directory for the PNG files (default: %(default)s)")
     args = parser.parse_args(argv)
+    config = args.config or Path(f"config/optimize_{args.model}.yaml")
     try:
-        paths = write_figures(load_bench(args.config), args.output_dir)
+        if args.model == "lateral":
+            paths = write_lateral_figures(load_contact_bench(config), args.output_dir)
+        else:
+            paths = write_figures(load_bench(config), args.output_dir)
     except BalanceError as exc:
         print(f"balance-report: {exc}", file=sys.stderr)
         return 2
