@@ -42,9 +42,9 @@ torque_controller:
     startup_table: gain_tables/sagittal_impulse.json  # gain table whose no-push entry (size 0 at the head) is used until the scheduler's gains and desired state arrive; absolute or relative to the package share directory
     stale_periods: 5  # no valid joint state for this many control periods (ROS clock: sim time under use_sim_time) → fallback
     schedule_timeout: 0.5  # wall seconds to wait for a desired state stamped >= the joint state's before commanding with the latest schedule (default 0.05)
-    cop_margin: 0.95  # foot joints' clip = effort limit x foot load x this margin
+    cop_margin: 0.95  # each foot's joints are clipped to this margin x min(effort limit, sole lever x the foot's measured normal force)
     foot_load_timeout: 5  # a foot wrench stamped more than this many control periods from the joint state is stale
-    stale_foot_load: 0.5  # foot load assumed for the clip while the foot wrench is stale (never more than the last valid load)
+    stale_foot_load: 0.5  # while a foot's wrench is stale, its clip assumes this fraction of its upright normal force (never more than its last valid one)
     fallback: damping  # command while joint states are stale: 'damping' or 'zero'
     damping: 20.0  # damping gain D (N m s/rad) of the fallback tau = -D v_last
     damping_periods: 20  # the damping fallback uses the last valid velocity until it is this many control periods old (wall time), then commands zero torque

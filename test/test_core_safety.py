@@ -7,11 +7,15 @@ import numpy as np
 import pytest
 from hypothesis import given, settings as hsettings, strategies as st
 
-from balance_ros.core.control.law import control_torque, effort_bounds
+from factory import robot
+from balance_ros.core.control.law import control_torque, foot_bounds
+from balance_ros.core.control.lqr_tables import upright_lqr_tables
 from balance_ros.core.errors import ConfigError, TableError
 from balance_ros.core.control.gain_table import GainTable, load_table
 from balance_ros.core.io.interfaces import gain_labels
-from balance_ros.core.model.robot import RobotModel
+from balance_ros.core.model.contact_robot import ContactRobot
+from balance_ros.core.model.push import PushKind
+from balance_ros.core.optimization.statics import Statics
 from balance_ros.core.control.safety import (
     DESIRED_REJECTED, FOOT_STALE, GAINS_REJECTED, JOINT_REJECTED, OUT_OF_ORDER, SCHEDULE_LATE, STALE,
     TORQUE_NOT_FINITE, WRENCH_REJECTED, Cleared, ControllerSettings, Output, Problem, SafeController,
@@ -25,19 +29,25 @@ PERIOD = 0.01
 
 
 @pytest.fixture(scope='module')
-def table(repo_root: Path, sagittal_model: RobotModel) -> GainTable:
+def sagittal() -> ContactRobot:
+    """The sagittal model file's robot."""
+    return robot('sagittal')
+
+
+@pytest.fixture(scope='module')
+def table(repo_root: Path, sagittal: ContactRobot) -> GainTable:
     """The shipped impulse table (the controller's default startup table)."""
-    return load_table(repo_root / 'gain_tables' / 'sagittal_impulse.json', sagittal_model)
+    return load_table(repo_root / 'gain_tables' / 'sagittal_impulse.json', sagittal)
 
 
-def make(model: RobotModel, table: GainTable, **overrides: object) -> SafeController:
+def make(model: ContactRobot, table: GainTable, **overrides: object) -> SafeController:
     """A controller with default settings except ``overrides``."""
     return SafeController(ControllerSettings(**overrides), model, startup_schedule(table, model))
 
 
-def bounds(model: RobotModel, load: float) -> np.ndarray:
-    """The expected clip at a foot load with the default margin."""
-    return effort_bounds(model.effort_limit, model.foot_joint_mask, load, 0.95)
+def bounds(model: ContactRobot, load: float) -> np.ndarray:
+    """The expected clip at a foot load (normal force over body weight) with the default margin."""
+    return foot_bounds(model.effort_limit, model.foot_levers(), np.array([load * model.weight]), 0.95)
 
 
 def keys(output: Output, kind: type) -> set[str]:
@@ -53,10 +63,10 @@ def publish_gains(controller: SafeController, gains: np.ndarray, efforts: tuple[
 
 
 def feed(controller: SafeController, stamp: float, q: tuple[float, float], v: tuple[float, float] = (0.0, 0.0),
-         now: float = 0.0, wrench_z: float | None = None, model: RobotModel | None = None) -> Output:
+         now: float = 0.0, wrench_z: float | None = None, model: ContactRobot | None = None) -> Output:
     """A joint state in model order (after a foot wrench of the same stamp when ``wrench_z`` is given)."""
     if wrench_z is not None:
-        controller.on_foot_wrench(stamp, (0.0, 0.0, wrench_z, 0.0, 0.0, 0.0))
+        controller.on_foot_wrench('foot', stamp, (0.0, 0.0, wrench_z, 0.0, 0.0, 0.0))
     return controller.on_joint_state(stamp, list(JOINTS), list(q), list(v), now)
 
 
@@ -82,12 +92,12 @@ def test_settings_defaults_are_documented() -> None:
     assert all(f.metadata.get('doc') for f in dataclasses.fields(ControllerSettings))
 
 
-def test_joints_parameter_must_name_the_model_joints(sagittal_model: RobotModel, table: GainTable) -> None:
+def test_joints_parameter_must_name_the_model_joints(sagittal: ContactRobot, table: GainTable) -> None:
     """A joints parameter that is not a permutation of the model's joints stops the controller."""
     with pytest.raises(ConfigError, match="parameter 'joints'.*unknown.*knee"):
-        make(sagittal_model, table, joints=('ankle', 'knee'))
+        make(sagittal, table, joints=('ankle', 'knee'))
     with pytest.raises(ConfigError, match="parameter 'joints'.*missing.*hip"):
-        make(sagittal_model, table, joints=('ankle',))
+        make(sagittal, table, joints=('ankle',))
 
 
 # --- name matching --------------------------------------------------------------------------------------------
@@ -161,62 +171,63 @@ def test_guard_torque_clips_and_zeroes_non_finite() -> None:
     assert not ok and tau.tolist() == [0.0, 0.0]
 
 
-def test_startup_schedule_is_the_no_push_entry(sagittal_model: RobotModel, table: GainTable) -> None:
-    """Startup gains and desired state are the table's size-0 lookup at the head."""
-    expected = table.lookup(0.0, sagittal_model.head_height(), 0.0)
-    schedule = startup_schedule(table, sagittal_model)
+def test_startup_schedule_is_the_no_push_entry(sagittal: ContactRobot, table: GainTable) -> None:
+    """Startup gains, desired state and desired efforts are the table's size-0 lookup at the head."""
+    expected = table.lookup(0.0, sagittal.head_height(), 0.0)
+    schedule = startup_schedule(table, sagittal)
     np.testing.assert_array_equal(schedule.gains, expected.gains)
     np.testing.assert_array_equal(schedule.desired, expected.desired)
+    np.testing.assert_array_equal(schedule.efforts, expected.u_desired)
 
 
-def test_startup_schedule_rejects_another_state_order(sagittal_model: RobotModel, table: GainTable) -> None:
+def test_startup_schedule_rejects_another_state_order(sagittal: ContactRobot, table: GainTable) -> None:
     """A table whose state order differs from the model's is refused."""
     swapped = dataclasses.replace(table, states=('hip.position', 'ankle.position', 'ankle.velocity', 'hip.velocity'))
     with pytest.raises(TableError, match='state order'):
-        startup_schedule(swapped, sagittal_model)
+        startup_schedule(swapped, sagittal)
 
 
 # --- the controller -------------------------------------------------------------------------------------------
 
 
-def test_first_command_uses_the_startup_schedule_and_stale_foot_load(sagittal_model: RobotModel,
+def test_first_command_uses_the_startup_schedule_and_stale_foot_load(sagittal: ContactRobot,
                                                                      table: GainTable) -> None:
     """Without scheduler or foot wrench the startup schedule is used with the foot clip at load 0.5."""
-    controller = make(sagittal_model, table)
+    controller = make(sagittal, table)
     x = np.array([0.05, -0.02, 0.1, 0.0])
     out = feed(controller, 1.0, (0.05, -0.02), (0.1, 0.0))
-    start = startup_schedule(table, sagittal_model)
-    np.testing.assert_allclose(out.command, control_torque(start.gains, x, start.desired, bounds(sagittal_model, 0.5)))
+    start = startup_schedule(table, sagittal)
+    np.testing.assert_allclose(out.command, control_torque(start.gains, x, start.desired, bounds(sagittal, 0.5)))
     assert abs(out.command[0]) == pytest.approx(50 * 0.5 * 0.95)  # saturated at the reduced ankle clip
     assert FOOT_STALE in keys(out, Problem)
 
 
-def test_command_order_follows_the_joints_parameter(sagittal_model: RobotModel, table: GainTable) -> None:
+def test_command_order_follows_the_joints_parameter(sagittal: ContactRobot, table: GainTable) -> None:
     """Commands list the torques in the joints parameter's order."""
     x = (0.01, -0.02)
-    normal = feed(make(sagittal_model, table), 1.0, x).command
-    reversed_ = feed(make(sagittal_model, table, joints=('hip', 'ankle')), 1.0, x).command
+    normal = feed(make(sagittal, table), 1.0, x).command
+    reversed_ = feed(make(sagittal, table, joints=('hip', 'ankle')), 1.0, x).command
     np.testing.assert_array_equal(reversed_, normal[::-1])
 
 
-def test_gains_desired_and_load_are_used(sagittal_model: RobotModel, table: GainTable) -> None:
+def test_gains_desired_and_load_are_used(sagittal: ContactRobot, table: GainTable) -> None:
     """A known K, x_d and foot load give control_torque's value; the joint state may list names in any order."""
-    controller = make(sagittal_model, table)
+    controller = make(sagittal, table)
     assert keys(publish_gains(controller, K[np.ix_([1, 0], [1, 0, 3, 2])], ('hip', 'ankle'),
                               ('hip.position', 'ankle.position', 'hip.velocity', 'ankle.velocity')),
                 Cleared) == {GAINS_REJECTED}
     controller.on_desired(5.0, ['hip', 'ankle'], [-0.01, 0.02], [0.0, 0.1])
     load = 0.8
-    controller.on_foot_wrench(1.0, (3.0, 1.0, load * sagittal_model.weight, 0.5, 0.1, 0.0))
+    controller.on_foot_wrench('foot', 1.0, (3.0, 1.0, load * sagittal.weight, 0.5, 0.1, 0.0))
     out = controller.on_joint_state(1.0, ['hip', 'ankle'], [0.03, 0.05], [0.2, -0.1], 0.0)
     x, x_d = np.array([0.05, 0.03, -0.1, 0.2]), np.array([0.02, -0.01, 0.1, 0.0])
-    np.testing.assert_allclose(out.command, control_torque(K, x, x_d, bounds(sagittal_model, load)))
+    np.testing.assert_allclose(out.command, control_torque(K, x, x_d, bounds(sagittal, load)))
     assert FOOT_STALE in keys(out, Cleared) and not keys(out, Problem)
 
 
-def test_rejected_gains_and_desired_keep_the_last_valid(sagittal_model: RobotModel, table: GainTable) -> None:
+def test_rejected_gains_and_desired_keep_the_last_valid(sagittal: ContactRobot, table: GainTable) -> None:
     """NaN gains, unknown labels and a NaN desired state are reported and change nothing."""
-    controller = make(sagittal_model, table)
+    controller = make(sagittal, table)
     publish_gains(controller, K)
     controller.on_desired(5.0, list(JOINTS), [0.01, 0.0], [0.0, 0.0])
     before = controller.schedule
@@ -229,9 +240,9 @@ def test_rejected_gains_and_desired_keep_the_last_valid(sagittal_model: RobotMod
     np.testing.assert_array_equal(controller.schedule.desired, before.desired)
 
 
-def test_rejected_joint_state_gets_no_command(sagittal_model: RobotModel, table: GainTable) -> None:
+def test_rejected_joint_state_gets_no_command(sagittal: ContactRobot, table: GainTable) -> None:
     """A NaN, unknown-name or short joint state is reported and not commanded; the next valid one clears it."""
-    controller = make(sagittal_model, table)
+    controller = make(sagittal, table)
     for names, q in ((['ankle', 'hip'], [math.nan, 0.0]), (['ankle', 'knee'], [0.0, 0.0]), (['ankle'], [0.0])):
         out = controller.on_joint_state(1.0, names, q, [0.0] * len(q), 0.0)
         assert out.command is None and keys(out, Problem) == {JOINT_REJECTED}
@@ -239,9 +250,9 @@ def test_rejected_joint_state_gets_no_command(sagittal_model: RobotModel, table:
     assert out.command is not None and JOINT_REJECTED in keys(out, Cleared)
 
 
-def test_out_of_order_and_duplicate_stamps_are_dropped(sagittal_model: RobotModel, table: GainTable) -> None:
+def test_out_of_order_and_duplicate_stamps_are_dropped(sagittal: ContactRobot, table: GainTable) -> None:
     """Stamps at or before the last used are dropped and reported; a newer one clears the episode."""
-    controller = make(sagittal_model, table)
+    controller = make(sagittal, table)
     assert feed(controller, 2.0, (0.0, 0.0)).command is not None
     for stamp in (1.0, 2.0):
         out = feed(controller, stamp, (0.0, 0.0))
@@ -250,75 +261,75 @@ def test_out_of_order_and_duplicate_stamps_are_dropped(sagittal_model: RobotMode
     assert out.command is not None and OUT_OF_ORDER in keys(out, Cleared)
 
 
-def test_foot_load_staleness_and_rejection(sagittal_model: RobotModel, table: GainTable) -> None:
+def test_foot_load_staleness_and_rejection(sagittal: ContactRobot, table: GainTable) -> None:
     """An old foot wrench clips at min(0.5, last load); a non-finite one is ignored and reported."""
-    controller = make(sagittal_model, table)
+    controller = make(sagittal, table)
     publish_gains(controller, np.array([[1000.0, 0, 0, 0], [0, 0, 0, 0]]))  # ankle saturates at any clip
-    weight = sagittal_model.weight
+    weight = sagittal.weight
     assert feed(controller, 1.0, (0.5, 0.0), wrench_z=weight).command[0] == pytest.approx(-47.5)
     out = feed(controller, 1.0 + 6 * PERIOD, (0.5, 0.0))  # 6 periods after the wrench: stale
     assert out.command[0] == pytest.approx(-50 * 0.5 * 0.95) and FOOT_STALE in keys(out, Problem)
     assert feed(controller, 1.1, (0.5, 0.0), wrench_z=0.2 * weight).command[0] == pytest.approx(-50 * 0.2 * 0.95)
-    rejected = controller.on_foot_wrench(1.2, (0.0, 0.0, math.nan, 0.0, 0.0, 0.0))
+    rejected = controller.on_foot_wrench('foot', 1.2, (0.0, 0.0, math.nan, 0.0, 0.0, 0.0))
     assert keys(rejected, Problem) == {WRENCH_REJECTED}
     out = feed(controller, 1.2, (0.5, 0.0))  # the 0.2 load of 1.1 is 10 periods old: stale, min(0.5, 0.2)
     assert out.command[0] == pytest.approx(-50 * 0.2 * 0.95) and FOOT_STALE in keys(out, Problem)
-    assert WRENCH_REJECTED in keys(controller.on_foot_wrench(1.3, (0.0, 0.0, weight, 0, 0, 0)), Cleared)
+    assert WRENCH_REJECTED in keys(controller.on_foot_wrench('foot', 1.3, (0.0, 0.0, weight, 0, 0, 0)), Cleared)
 
 
-def test_lockstep_waits_for_the_desired_state_of_its_stamp(sagittal_model: RobotModel, table: GainTable) -> None:
+def test_lockstep_waits_for_the_desired_state_of_its_stamp(sagittal: ContactRobot, table: GainTable) -> None:
     """Once a scheduler is heard, a joint state waits for a desired state stamped >= its own."""
-    controller = make(sagittal_model, table)
+    controller = make(sagittal, table)
     controller.on_desired(0.99, list(JOINTS), [0.0, 0.0], [0.0, 0.0])
     assert feed(controller, 1.0, (0.02, 0.0), now=10.0).command is None
     assert controller.tick(10.04).command is None
     assert controller.on_desired(0.995, list(JOINTS), [0.0, 0.0], [0.0, 0.0]).command is None
     out = controller.on_desired(1.0, list(JOINTS), [0.01, 0.0], [0.0, 0.0])
-    start = startup_schedule(table, sagittal_model)
+    start = startup_schedule(table, sagittal)
     expected = control_torque(start.gains, np.array([0.02, 0, 0, 0]), np.array([0.01, 0, 0, 0]),
-                              bounds(sagittal_model, 0.5))
+                              bounds(sagittal, 0.5))
     np.testing.assert_allclose(out.command, expected)
     assert SCHEDULE_LATE in keys(out, Cleared)
     assert controller.tick(10.045).command is None  # answered: nothing left to time out
 
 
-def test_schedule_timeout_commands_with_the_latest(sagittal_model: RobotModel, table: GainTable) -> None:
+def test_schedule_timeout_commands_with_the_latest(sagittal: ContactRobot, table: GainTable) -> None:
     """Without a matching desired state the command goes out after schedule_timeout, reported late."""
-    controller = make(sagittal_model, table, stale_periods=10)
+    controller = make(sagittal, table, stale_periods=10)
     controller.on_desired(0.5, list(JOINTS), [0.01, 0.0], [0.0, 0.0])
     feed(controller, 1.0, (0.02, 0.0), now=10.0)
     assert controller.tick(10.049).command is None
     late = controller.tick(10.05)
-    start = startup_schedule(table, sagittal_model)
+    start = startup_schedule(table, sagittal)
     expected = control_torque(start.gains, np.array([0.02, 0, 0, 0]), np.array([0.01, 0, 0, 0]),
-                              bounds(sagittal_model, 0.5))
+                              bounds(sagittal, 0.5))
     np.testing.assert_allclose(late.command, expected)
     assert SCHEDULE_LATE in keys(late, Problem)
     assert controller.tick(10.06).command is None
 
 
-def test_newer_joint_state_replaces_a_waiting_one(sagittal_model: RobotModel, table: GainTable) -> None:
+def test_newer_joint_state_replaces_a_waiting_one(sagittal: ContactRobot, table: GainTable) -> None:
     """A joint state arriving while one waits is commanded at once (late), the older one is dropped."""
-    controller = make(sagittal_model, table)
+    controller = make(sagittal, table)
     controller.on_desired(0.5, list(JOINTS), [0.0, 0.0], [0.0, 0.0])
     assert feed(controller, 1.0, (0.02, 0.0), now=10.0).command is None
     out = feed(controller, 1.01, (0.03, 0.0), now=10.01)
-    start = startup_schedule(table, sagittal_model)
+    start = startup_schedule(table, sagittal)
     np.testing.assert_allclose(out.command, control_torque(start.gains, np.array([0.03, 0, 0, 0]), start.desired,
-                                                           bounds(sagittal_model, 0.5)))
+                                                           bounds(sagittal, 0.5)))
     assert SCHEDULE_LATE in keys(out, Problem)
     assert controller.tick(10.03).command is None  # the replaced state is never commanded
 
 
-def test_nothing_is_published_before_the_first_joint_state(sagittal_model: RobotModel, table: GainTable) -> None:
+def test_nothing_is_published_before_the_first_joint_state(sagittal: ContactRobot, table: GainTable) -> None:
     """No joint state yet: the timer publishes nothing and reports nothing."""
-    assert make(sagittal_model, table).tick(100.0) == Output(None)
+    assert make(sagittal, table).tick(100.0) == Output(None)
 
 
-def test_stale_joint_states_damping_then_zero_then_recovery(sagittal_model: RobotModel, table: GainTable) -> None:
+def test_stale_joint_states_damping_then_zero_then_recovery(sagittal: ContactRobot, table: GainTable) -> None:
     """Stale → −D v_last clipped with the stale foot load, zero once v_last is too old; a new state recovers."""
-    controller = make(sagittal_model, table, damping=400.0)
-    feed(controller, 1.0, (0.0, 0.0), (0.1, -0.2), now=10.0, wrench_z=sagittal_model.weight)
+    controller = make(sagittal, table, damping=400.0)
+    feed(controller, 1.0, (0.0, 0.0), (0.1, -0.2), now=10.0, wrench_z=sagittal.weight)
     assert controller.tick(10.049).command is None
     out = controller.tick(10.05)
     np.testing.assert_allclose(out.command, [-50 * 0.5 * 0.95, 80.0])  # ankle -40 clipped at the stale load
@@ -330,38 +341,109 @@ def test_stale_joint_states_damping_then_zero_then_recovery(sagittal_model: Robo
     assert controller.tick(10.31).command is None
 
 
-def test_staleness_is_judged_on_the_ros_clock(sagittal_model: RobotModel, table: GainTable) -> None:
+def test_staleness_is_judged_on_the_ros_clock(sagittal: ContactRobot, table: GainTable) -> None:
     """A lockstep simulator waiting on a slow loop freezes sim time: long wall gaps are not stale,
     while the same gap on the ROS clock is."""
-    controller = make(sagittal_model, table, fallback='zero')
+    controller = make(sagittal, table, fallback='zero')
     controller.on_joint_state(1.0, ['ankle', 'hip'], [0.0, 0.0], [0.0, 0.0], now=10.0, clock=1.0)
     assert controller.tick(15.0, clock=1.0).command is None
     assert controller.tick(15.0, clock=1.05).command.tolist() == [0.0, 0.0]
 
 
-def test_zero_fallback(sagittal_model: RobotModel, table: GainTable) -> None:
+def test_zero_fallback(sagittal: ContactRobot, table: GainTable) -> None:
     """fallback 'zero' commands zero torque as soon as the joint states are stale."""
-    controller = make(sagittal_model, table, fallback='zero')
+    controller = make(sagittal, table, fallback='zero')
     feed(controller, 1.0, (0.0, 0.0), (0.1, -0.2), now=10.0)
     assert controller.tick(10.05).command.tolist() == [0.0, 0.0]
 
 
-def test_invalid_joint_states_do_not_keep_the_stream_alive(sagittal_model: RobotModel, table: GainTable) -> None:
+def test_invalid_joint_states_do_not_keep_the_stream_alive(sagittal: ContactRobot, table: GainTable) -> None:
     """Only valid joint states reset the stale timer."""
-    controller = make(sagittal_model, table)
+    controller = make(sagittal, table)
     feed(controller, 1.0, (0.0, 0.0), now=10.0)
     controller.on_joint_state(1.01, list(JOINTS), [math.nan, 0.0], [0.0, 0.0], 10.04)
     assert STALE in keys(controller.tick(10.05), Problem)
 
 
-def test_non_finite_torque_is_replaced_by_zeros(sagittal_model: RobotModel, table: GainTable) -> None:
+def test_non_finite_torque_is_replaced_by_zeros(sagittal: ContactRobot, table: GainTable) -> None:
     """Finite but huge gains whose product is inf − inf give zeros and a 'torque not finite' report."""
-    controller = make(sagittal_model, table)
+    controller = make(sagittal, table)
     publish_gains(controller, np.array([[1e308, 1e308, 0, 0], [0, 0, 0, 0]]))
     out = feed(controller, 1.0, (10.0, -10.0))
     assert out.command.tolist() == [0.0, 0.0] and TORQUE_NOT_FINITE in keys(out, Problem)
     out = feed(controller, 1.01, (0.0, 0.0))
     assert TORQUE_NOT_FINITE in keys(out, Cleared)
+
+
+def test_desired_efforts_are_u_d(sagittal: ContactRobot, table: GainTable) -> None:
+    """The desired state's efforts are u_d of u = u_d − K(x − x_d), matched by name; none at all means
+    zeros; a wrong count or a non-finite one rejects the desired state."""
+    controller = make(sagittal, table)
+    publish_gains(controller, K)
+    controller.on_desired(1.0, ['hip', 'ankle'], [0.0, 0.0], [0.0, 0.0], [7.0, -3.0])
+    np.testing.assert_array_equal(controller.schedule.efforts, [-3.0, 7.0])
+    x = np.array([0.001, -0.002, 0.0, 0.01])
+    out = feed(controller, 1.0, (0.001, -0.002), (0.0, 0.01), wrench_z=sagittal.weight)
+    np.testing.assert_allclose(out.command, control_torque(K, x, np.zeros(4), bounds(sagittal, 1.0),
+                                                           desired_effort=np.array([-3.0, 7.0])))
+    assert out.command[1] == pytest.approx(7.0 - K[1] @ x)
+    for efforts, reason in (([1.0], '2 names but 1 efforts'), ([math.nan, 0.0], 'non-finite')):
+        bad = controller.on_desired(1.5, list(JOINTS), [0.0, 0.0], [0.0, 0.0], efforts)
+        assert keys(bad, Problem) == {DESIRED_REJECTED} and reason in bad.events[0].message
+    np.testing.assert_array_equal(controller.schedule.efforts, [-3.0, 7.0])
+    controller.on_desired(2.0, list(JOINTS), [0.0, 0.0], [0.0, 0.0], [])
+    np.testing.assert_array_equal(controller.schedule.efforts, [0.0, 0.0])
+
+
+@pytest.fixture(scope='module')
+def lateral_table() -> GainTable:
+    """An upright-LQR impulse table of the lateral model (u_d: the knees' upright force)."""
+    return upright_lqr_tables(robot('lateral'))[PushKind.IMPULSE]
+
+
+def test_each_foot_clips_its_own_joints() -> None:
+    """Two feet: each foot's ankle is clipped by that foot's normal force (lever: the sole half-width
+    about the ankle's roll axis), the knees and hips only by their actuators; a foot off the ground
+    (normal 0) gives its ankle nothing; a stale foot falls back to half its upright load alone."""
+    lateral = robot('lateral')
+    controller = SafeController(ControllerSettings(**_lateral_settings(lateral)), lateral,
+                                startup_schedule(upright_lqr_tables(lateral)[PushKind.IMPULSE], lateral))
+    names = list(lateral.joint_names)
+    n = lateral.nu
+    controller.on_gains(list(gain_labels(lateral.joint_names, lateral.state_names)), [n, 2 * n],
+                        list(np.eye(n, 2 * n).ravel() * 1e4), 0)  # u_i = u_d,i − 1e4 x_i: saturates
+    controller.on_desired(10.0, names, [0.0] * n, [0.0] * n, [0.0] * n)  # stamped ahead: no waiting
+    controller.on_foot_wrench('left_foot', 1.0, (0.0, 0.0, 300.0, 0.0, 0.0, 0.0))
+    controller.on_foot_wrench('right_foot', 1.0, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+    out = controller.on_joint_state(1.0, names, [-1.0] * n, [0.0] * n, 0.0)
+    expected = lateral.effort_limit.copy()  # joints on no foot: their actuator limit
+    expected[names.index('left_ankle')] = 0.95 * 0.05 * 300.0
+    expected[names.index('right_ankle')] = 0.0
+    np.testing.assert_allclose(out.command, expected)
+    assert FOOT_STALE in keys(out, Cleared)
+    stale = controller.on_joint_state(1.0 + 6 * lateral.spec.control_period, names, [-1.0] * n, [0.0] * n, 0.0)
+    upright = Statics(lateral).upright.wrenches
+    expected[names.index('left_ankle')] = 0.95 * 0.05 * min(300.0, 0.5 * upright['left_foot'][2])
+    np.testing.assert_allclose(stale.command, expected)
+    problem = next(e for e in stale.events if isinstance(e, Problem) and e.key == FOOT_STALE)
+    assert 'left_foot, right_foot' in problem.message
+
+
+def _lateral_settings(lateral: ContactRobot) -> dict[str, object]:
+    return {'model': str(lateral.spec.path), 'joints': lateral.joint_names,
+            'control_period': lateral.spec.control_period, 'foot_load_timeout': 5}
+
+
+def test_lateral_startup_holds_the_knees(lateral_table: GainTable) -> None:
+    """At upright rest the lateral controller's first command is u_d: the knees' upright force."""
+    lateral = robot('lateral')
+    controller = SafeController(ControllerSettings(**_lateral_settings(lateral)), lateral,
+                                startup_schedule(lateral_table, lateral))
+    for foot, wrench in Statics(lateral).upright.wrenches.items():
+        controller.on_foot_wrench(foot, 1.0, wrench)
+    out = controller.on_joint_state(1.0, list(lateral.joint_names), [0.0] * lateral.nu, [0.0] * lateral.nu, 0.0)
+    np.testing.assert_allclose(out.command, Statics(lateral).upright.efforts, atol=1e-9)
+    assert out.command[lateral.joint_names.index('left_knee')] == pytest.approx(192.4, abs=0.1)
 
 
 # --- fuzzing --------------------------------------------------------------------------------------------------
@@ -374,14 +456,14 @@ HOSTILE = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.sampled_f
        desired=st.lists(HOSTILE, min_size=4, max_size=4), load=HOSTILE, stamp=st.floats(-1e9, 1e9),
        now=st.floats(0.0, 1e9))
 def test_commands_are_always_finite_and_within_limits(
-        sagittal_model: RobotModel, table: GainTable, gains: list[float], state: list[float], desired: list[float],
+        sagittal: ContactRobot, table: GainTable, gains: list[float], state: list[float], desired: list[float],
         load: float, stamp: float, now: float) -> None:
     """Whatever K, x, x_d, load and times arrive, every command is finite and within ±effort limits."""
-    controller = make(sagittal_model, table, joints=('hip', 'ankle'))
-    limit = sagittal_model.effort_limit[::-1]
+    controller = make(sagittal, table, joints=('hip', 'ankle'))
+    limit = sagittal.effort_limit[::-1]
     publish_gains(controller, np.array(gains).reshape(2, 4))
     outputs = [
-        controller.on_foot_wrench(stamp, (0.0, 0.0, load, 0.0, 0.0, 0.0)),
+        controller.on_foot_wrench('foot', stamp, (0.0, 0.0, load, 0.0, 0.0, 0.0)),
         controller.on_desired(stamp, list(JOINTS), desired[:2], desired[2:]),
         controller.on_joint_state(stamp, list(JOINTS), state[:2], state[2:], now),
         controller.tick(now + 1.0),
@@ -397,16 +479,16 @@ def test_commands_are_always_finite_and_within_limits(
        state=st.lists(st.floats(-1e308, 1e308), min_size=4, max_size=4),
        desired=st.lists(st.floats(-1e308, 1e308), min_size=4, max_size=4))
 def test_finite_inputs_are_always_commanded_within_limits(
-        sagittal_model: RobotModel, table: GainTable, gains: list[float], state: list[float],
+        sagittal: ContactRobot, table: GainTable, gains: list[float], state: list[float],
         desired: list[float]) -> None:
     """Finite (possibly huge) inputs are all accepted and give control_torque's value or zeros when it overflows."""
-    controller = make(sagittal_model, table)
+    controller = make(sagittal, table)
     assert not keys(publish_gains(controller, np.array(gains).reshape(2, 4)), Problem)
     controller.on_desired(1.0, list(JOINTS), desired[:2], desired[2:])
     out = controller.on_joint_state(1.0, list(JOINTS), state[:2], state[2:], 0.0)
     with np.errstate(all='ignore'):
         expected = control_torque(np.array(gains).reshape(2, 4), np.array(state), np.array(desired),
-                                  bounds(sagittal_model, 0.5))
+                                  bounds(sagittal, 0.5))
     if np.all(np.isfinite(expected)):
         np.testing.assert_array_equal(out.command, expected)
     else:

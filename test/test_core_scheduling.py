@@ -11,7 +11,10 @@ import pytest
 from balance_ros.core.errors import ConfigError, TableError
 from balance_ros.core.control.gain_table import GainTable, load_table
 from balance_ros.core.io.interfaces import PushEstimate
-from balance_ros.core.model.robot import RobotModel
+from factory import robot
+from balance_ros.core.control.lqr_tables import upright_lqr_tables
+from balance_ros.core.model.contact_robot import ContactRobot
+from balance_ros.core.optimization.statics import Statics
 from balance_ros.core.model.push import PushKind
 from balance_ros.core.control.scheduling import GainScheduler, Schedule, SchedulerSettings
 
@@ -19,13 +22,19 @@ REST = SchedulerSettings().rest_height
 
 
 @pytest.fixture(scope='module')
-def tables(repo_root: Path, sagittal_model: RobotModel) -> dict[PushKind, GainTable]:
+def sagittal() -> ContactRobot:
+    """The sagittal model file's robot."""
+    return robot('sagittal')
+
+
+@pytest.fixture(scope='module')
+def tables(repo_root: Path, sagittal: ContactRobot) -> dict[PushKind, GainTable]:
     """The shipped tables, loaded once."""
-    return {kind: load_table(repo_root / 'gain_tables' / f'sagittal_{kind.value}.json', sagittal_model)
+    return {kind: load_table(repo_root / 'gain_tables' / f'sagittal_{kind.value}.json', sagittal)
             for kind in PushKind}
 
 
-def _scheduler(model: RobotModel, tables: dict[PushKind, GainTable], **settings: object) -> GainScheduler:
+def _scheduler(model: ContactRobot, tables: dict[PushKind, GainTable], **settings: object) -> GainScheduler:
     return GainScheduler(model, SchedulerSettings(**settings), tables[PushKind.IMPULSE], tables[PushKind.CONSTANT])
 
 
@@ -39,39 +48,40 @@ def _assert_lookup(schedule: Schedule, table: GainTable, size: float, height: fl
     assert schedule.kind is table.kind
     np.testing.assert_array_equal(schedule.gains, expected.gains)
     np.testing.assert_array_equal(schedule.desired, expected.desired)
+    np.testing.assert_array_equal(schedule.efforts, expected.u_desired)
     assert schedule.clamped == expected.clamped
     assert (schedule.recovered_paper, schedule.recovered_physical) == (expected.recovered_paper,
                                                                        expected.recovered_physical)
 
 
-def test_no_push_is_the_impulse_table_at_size_zero(sagittal_model: RobotModel, tables: dict) -> None:
+def test_no_push_is_the_impulse_table_at_size_zero(sagittal: ContactRobot, tables: dict) -> None:
     """No push (and the startup schedule): the impulse table at size 0 at rest_height, forward."""
-    scheduler = _scheduler(sagittal_model, tables, rest_height=0.5)
+    scheduler = _scheduler(sagittal, tables, rest_height=0.5)
     for schedule in (scheduler.rest(), scheduler.schedule(_estimate(1.0, None, height=1.3, direction=math.pi))):
         _assert_lookup(schedule, tables[PushKind.IMPULSE], 0.0, 0.5, 0.0)
         assert schedule.reason == 'no push' and schedule.clamped == () and schedule.recovers
-    assert not np.array_equal(scheduler.rest().gains, _scheduler(sagittal_model, tables).rest().gains)
+    assert not np.array_equal(scheduler.rest().gains, _scheduler(sagittal, tables).rest().gains)
 
 
 @pytest.mark.parametrize('kind, size, height, direction', [
     (PushKind.IMPULSE, 3.7, 0.8, 0.0), (PushKind.IMPULSE, 0.25, 1.3, math.pi), (PushKind.IMPULSE, 9.0, 1.1, -math.pi),
     (PushKind.CONSTANT, 12.5, 0.6, 0.0), (PushKind.CONSTANT, 33.0, 1.45, math.pi), (PushKind.CONSTANT, 5.0, 1.1, 0.0),
 ])
-def test_running_push_uses_its_table(sagittal_model: RobotModel, tables: dict, kind: PushKind,
+def test_running_push_uses_its_table(sagittal: ContactRobot, tables: dict, kind: PushKind,
                                      size: float, height: float, direction: float) -> None:
     """A running impulse uses the impulse table, a constant push the constant table, interpolated
     exactly as GainTable.lookup does at the estimate's size, height and direction."""
-    scheduler = _scheduler(sagittal_model, tables)
+    scheduler = _scheduler(sagittal, tables)
     schedule = scheduler.schedule(_estimate(2.0, kind, size, height, direction, force=30.0, elapsed=0.05))
     _assert_lookup(schedule, tables[kind], size, height, direction)
     assert (schedule.size, schedule.height, schedule.direction) == (size, height, direction)
     assert schedule.reason == ('impulse running' if kind is PushKind.IMPULSE else 'constant push')
 
 
-def test_ended_impulse_is_held_then_expires(sagittal_model: RobotModel, tables: dict) -> None:
+def test_ended_impulse_is_held_then_expires(sagittal: ContactRobot, tables: dict) -> None:
     """After an impulse ends (force 0), its gains stay for impulse_hold seconds from the first
     estimate that shows it ended, then the size-0 gains return; a new push resets the hold."""
-    scheduler = _scheduler(sagittal_model, tables, impulse_hold=0.5)
+    scheduler = _scheduler(sagittal, tables, impulse_hold=0.5)
     impulse = tables[PushKind.IMPULSE]
     onset = 1.0
     running = scheduler.schedule(_estimate(1.05, PushKind.IMPULSE, 4.0, 1.1, 0.0, force=40.0, elapsed=0.05))
@@ -96,9 +106,9 @@ def test_ended_impulse_is_held_then_expires(sagittal_model: RobotModel, tables: 
     assert held.reason.startswith('last impulse held')
 
 
-def test_zero_hold_drops_the_ended_impulse_at_once(sagittal_model: RobotModel, tables: dict) -> None:
+def test_zero_hold_drops_the_ended_impulse_at_once(sagittal: ContactRobot, tables: dict) -> None:
     """With impulse_hold 0 an ended impulse gives the size-0 gains."""
-    scheduler = _scheduler(sagittal_model, tables, impulse_hold=0.0)
+    scheduler = _scheduler(sagittal, tables, impulse_hold=0.0)
     schedule = scheduler.schedule(_estimate(1.2, PushKind.IMPULSE, 4.0, 1.1, 0.0, elapsed=0.2))
     _assert_lookup(schedule, tables[PushKind.IMPULSE], 0.0, REST, 0.0)
 
@@ -108,43 +118,44 @@ def test_zero_hold_drops_the_ended_impulse_at_once(sagittal_model: RobotModel, t
     (PushKind.IMPULSE, 3.0, 1.1, 0.4, ('direction',)), (PushKind.CONSTANT, 90.0, 0.3, math.pi, ('size', 'height')),
     (PushKind.CONSTANT, -2.0, 1.1, 0.0, ('size',)),
 ])
-def test_push_outside_the_table_is_clamped(sagittal_model: RobotModel, tables: dict, kind: PushKind,
+def test_push_outside_the_table_is_clamped(sagittal: ContactRobot, tables: dict, kind: PushKind,
                                            size: float, height: float, direction: float,
                                            clamped: tuple[str, ...]) -> None:
     """A push outside a table's grid is looked up at the edge and the clamped fields reported."""
-    schedule = _scheduler(sagittal_model, tables).schedule(_estimate(1.0, kind, size, height, direction, force=1.0))
+    schedule = _scheduler(sagittal, tables).schedule(_estimate(1.0, kind, size, height, direction, force=1.0))
     assert schedule.clamped == clamped
     _assert_lookup(schedule, tables[kind], size, height, direction)
 
 
-def test_non_recovering_region_is_flagged(sagittal_model: RobotModel, tables: dict) -> None:
+def test_non_recovering_region_is_flagged(sagittal: ContactRobot, tables: dict) -> None:
     """A push whose table entries do not recover says so; one inside the recovering region does not."""
-    scheduler = _scheduler(sagittal_model, tables)
+    scheduler = _scheduler(sagittal, tables)
     bad = [e for e in tables[PushKind.CONSTANT].entries if not e.recovered_physical][0]
     schedule = scheduler.schedule(_estimate(1.0, PushKind.CONSTANT, bad.size, bad.height, bad.direction, force=1.0))
     assert not schedule.recovers
     assert scheduler.schedule(_estimate(1.1, PushKind.CONSTANT, 5.0, 1.1, 0.0, force=5.0)).recovers
 
 
-def test_command_order(sagittal_model: RobotModel, tables: dict) -> None:
+def test_command_order(sagittal: ContactRobot, tables: dict) -> None:
     """Gains and desired state are permuted to the joints parameter's order, rows and columns."""
-    scheduler = _scheduler(sagittal_model, tables, joints=('hip', 'ankle'))
+    scheduler = _scheduler(sagittal, tables, joints=('hip', 'ankle'))
     schedule = scheduler.schedule(_estimate(1.0, PushKind.CONSTANT, 30.0, 1.0, 0.0, force=30.0))
-    gains, desired = scheduler.in_command_order(schedule)
+    gains, desired, efforts = scheduler.in_command_order(schedule)
     assert scheduler.state_names == ('hip.position', 'ankle.position', 'hip.velocity', 'ankle.velocity')
-    model_states = sagittal_model.state_names
+    model_states = sagittal.state_names
     for r, effort in enumerate(('hip', 'ankle')):
         for c, state in enumerate(scheduler.state_names):
-            assert gains[r, c] == schedule.gains[sagittal_model.joint_names.index(effort), model_states.index(state)]
+            assert gains[r, c] == schedule.gains[sagittal.joint_names.index(effort), model_states.index(state)]
     assert desired.tolist() == [schedule.desired[model_states.index(s)] for s in scheduler.state_names]
-    same = _scheduler(sagittal_model, tables)
+    assert efforts.tolist() == [schedule.efforts[sagittal.joint_names.index(j)] for j in ('hip', 'ankle')]
+    same = _scheduler(sagittal, tables)
     np.testing.assert_array_equal(same.in_command_order(schedule)[0], schedule.gains)
 
 
-def test_stamps(sagittal_model: RobotModel, tables: dict) -> None:
+def test_stamps(sagittal: ContactRobot, tables: dict) -> None:
     """An older estimate is scheduled but flagged; a stamp that is no time raises ConfigError;
     time going back restarts an impulse hold."""
-    scheduler = _scheduler(sagittal_model, tables, impulse_hold=0.5)
+    scheduler = _scheduler(sagittal, tables, impulse_hold=0.5)
     scheduler.schedule(_estimate(2.0, None))
     scheduler.schedule(_estimate(2.0, None))
     assert not scheduler.out_of_order
@@ -169,21 +180,41 @@ def test_settings_validation_names_the_parameter(field: str, value: object) -> N
         SchedulerSettings(**{field: value})
 
 
-def test_joints_must_be_the_models(sagittal_model: RobotModel, tables: dict) -> None:
+def test_joints_must_be_the_models(sagittal: ContactRobot, tables: dict) -> None:
     """The joints parameter must name every model joint once."""
     with pytest.raises(ConfigError, match="'joints'"):
-        _scheduler(sagittal_model, tables, joints=('ankle', 'knee'))
+        _scheduler(sagittal, tables, joints=('ankle', 'knee'))
 
 
-def test_tables_are_checked(sagittal_model: RobotModel, tables: dict) -> None:
+def test_tables_are_checked(sagittal: ContactRobot, tables: dict) -> None:
     """Swapped tables, a table made for another URDF or in another state order raise TableError
     naming the file."""
     settings = SchedulerSettings()
     impulse, constant = tables[PushKind.IMPULSE], tables[PushKind.CONSTANT]
     with pytest.raises(TableError, match='sagittal_constant.json.*given as the impulse table'):
-        GainScheduler(sagittal_model, settings, constant, constant)
+        GainScheduler(sagittal, settings, constant, constant)
     with pytest.raises(TableError, match='sagittal_impulse.json.*sha256'):
-        GainScheduler(sagittal_model, settings, replace(impulse, urdf_sha256='0' * 64), constant)
+        GainScheduler(sagittal, settings, replace(impulse, urdf_sha256='0' * 64), constant)
     reordered = replace(constant, states=tuple(reversed(constant.states)))
     with pytest.raises(TableError, match='sagittal_constant.json.*state order'):
-        GainScheduler(sagittal_model, settings, impulse, reordered)
+        GainScheduler(sagittal, settings, impulse, reordered)
+
+
+def test_lateral_schedule_carries_the_knee_forces() -> None:
+    """On the lateral model's upright-LQR tables every schedule holds u_d, the knees' upright force,
+    permuted to the joints parameter like K and x_d; sideways pushes look up without clamping."""
+    lateral = robot('lateral')
+    tables = upright_lqr_tables(lateral)
+    joints = tuple(reversed(lateral.joint_names))
+    scheduler = GainScheduler(lateral, SchedulerSettings(model=str(lateral.spec.path), joints=joints,
+                                                         rest_height=lateral.head_height()),
+                              tables[PushKind.IMPULSE], tables[PushKind.CONSTANT])
+    upright = Statics(lateral).upright.efforts
+    for estimate in (_estimate(1.0, None), _estimate(1.1, PushKind.IMPULSE, 4.0, 1.0, math.pi / 2, force=40.0),
+                     _estimate(1.2, PushKind.CONSTANT, 15.0, 0.5, -math.pi / 2, force=15.0)):
+        schedule = scheduler.schedule(estimate)
+        np.testing.assert_allclose(schedule.efforts, upright, rtol=1e-12)  # interpolated between equal entries
+        assert schedule.clamped == ()
+        _, _, efforts = scheduler.in_command_order(schedule)
+        np.testing.assert_array_equal(efforts, schedule.efforts[::-1])
+    assert upright[lateral.joint_names.index('left_knee')] > 150.0

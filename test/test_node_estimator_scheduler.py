@@ -243,8 +243,11 @@ def _model_order(gains: Float64MultiArray, model: RobotModel) -> np.ndarray:
 
 
 def _desired_model_order(desired: JointState, model: RobotModel) -> np.ndarray:
+    """x_d (positions, velocities) and u_d (the efforts) of a desired state, in model order."""
     index = [list(desired.name).index(j) for j in model.joint_names]
-    return np.array([desired.position[i] for i in index] + [desired.velocity[i] for i in index])
+    assert len(desired.effort) == len(desired.name)
+    return np.array([desired.position[i] for i in index] + [desired.velocity[i] for i in index]
+                    + [desired.effort[i] for i in index])
 
 
 def _expected(estimates: list[PushEstimate]) -> list[tuple[PushKind, tuple[float, float, float]]]:
@@ -262,12 +265,14 @@ def _expected(estimates: list[PushEstimate]) -> list[tuple[PushKind, tuple[float
 def test_stream_estimates_and_schedules(peer: Peer, stream: list[Sample], sagittal_model: RobotModel,
                                         tables: dict[PushKind, tuple[Path, GainTable]]) -> None:
     """The estimate sequence follows the pushes (and equals the core estimator's), and every
-    estimate gets the table's gains and desired state, in the joints order, stamped like it."""
+    estimate gets the table's gains, desired state and desired efforts, in the joints order,
+    stamped like it."""
     model = sagittal_model
     peer.wait_for(lambda: 0 in peer.desired and peer.gains, 'the startup schedule')
     startup = tables[PushKind.IMPULSE][1].lookup(0.0, REST_HEIGHT, 0.0)
     np.testing.assert_allclose(_model_order(peer.gains[0], model), startup.gains, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(_desired_model_order(peer.desired[0], model), startup.desired, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(_desired_model_order(peer.desired[0], model),
+                               np.concatenate([startup.desired, startup.u_desired]), rtol=0, atol=1e-12)
     assert list(peer.desired[0].name) == list(JOINTS)
     answered = False
     for sample in stream:
@@ -302,7 +307,8 @@ def test_stream_estimates_and_schedules(peer: Peer, stream: list[Sample], sagitt
         found = tables[kind][1].lookup(*point)
         assert list(desired.name) == list(JOINTS)
         np.testing.assert_allclose(_model_order(gains, model), found.gains, rtol=0, atol=1e-12)
-        np.testing.assert_allclose(_desired_model_order(desired, model), found.desired, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(_desired_model_order(desired, model),
+                                   np.concatenate([found.desired, found.u_desired]), rtol=0, atol=1e-12)
         rest = point == (0.0, REST_HEIGHT, 0.0)
         phases.add('expired' if rest and e.kind is not None else 'rest' if rest else
                    'constant' if kind is PushKind.CONSTANT else 'held' if e.force == 0 else 'running')

@@ -27,12 +27,13 @@ from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from balance_ros.core.control.law import control_torque, effort_bounds
+from factory import robot
+from balance_ros.core.control.law import control_torque, foot_bounds
 from balance_ros.core.control.gain_table import load_table
 from balance_ros.core.io.interfaces import (
     DESIRED_STATE, DIAGNOSTICS, EFFORT_COMMANDS, GAINS, JOINT_STATES, foot_wrench_topic, gain_labels,
 )
-from balance_ros.core.model.robot import RobotModel
+from balance_ros.core.model.contact_robot import ContactRobot
 from balance_ros.core.control.safety import (
     DESIRED_REJECTED, FOOT_STALE, GAINS_REJECTED, JOINT_REJECTED, OUT_OF_ORDER, SCHEDULE_LATE, STALE,
     WRENCH_REJECTED,
@@ -81,7 +82,7 @@ class Reply:
 class Peer:
     """The controller's DDS peer: publishers of its inputs, subscribers of its outputs."""
 
-    def __init__(self, model: RobotModel) -> None:
+    def __init__(self, model: ContactRobot) -> None:
         self.model = model
         self.context = Context()
         rclpy.init(context=self.context)
@@ -192,10 +193,11 @@ class Peer:
         self.gains.publish(msg)
 
     def publish_desired(self, q: Sequence[float], v: Sequence[float], stamp: Time,
-                        names: Sequence[str] = ('hip', 'ankle')) -> None:
-        """A desired state (model-order q, v) listed in ``names`` order."""
+                        names: Sequence[str] = ('hip', 'ankle'), u: Sequence[float] = ()) -> None:
+        """A desired state (model-order q, v and efforts u: none for zeros) listed in ``names`` order."""
         names, positions, velocities = message_state(q, v, names)
-        msg = JointState(name=names, position=positions, velocity=velocities)
+        msg = JointState(name=names, position=positions, velocity=velocities,
+                         effort=message_state(u, u, names)[1] if len(u) else [])
         msg.header.stamp = stamp
         self.desired.publish(msg)
 
@@ -247,9 +249,9 @@ class Peer:
 
 
 @pytest.fixture(scope='module')
-def peer(sagittal_model: RobotModel) -> Iterator[Peer]:
+def peer() -> Iterator[Peer]:
     """The test's peer node (one per module) and its controller process."""
-    p = Peer(sagittal_model)
+    p = Peer(robot('sagittal'))
     yield p
     p.close()
 
@@ -271,11 +273,16 @@ def check_commands(peer: Peer) -> None:
     peer.assert_alive()
 
 
-def expected(model: RobotModel, gains: np.ndarray, x: Sequence[float], x_d: Sequence[float],
-             load: float) -> np.ndarray:
+def clip(model: ContactRobot, load: float) -> np.ndarray:
+    """The per-foot clip at a foot load (normal force over body weight), model order."""
+    return foot_bounds(model.effort_limit, model.foot_levers(), np.array([load * model.weight]), 0.95)
+
+
+def expected(model: ContactRobot, gains: np.ndarray, x: Sequence[float], x_d: Sequence[float],
+             load: float, u_d: Sequence[float] = (0.0, 0.0)) -> np.ndarray:
     """The command the controller must publish, in command order."""
-    bounds = effort_bounds(model.effort_limit, model.foot_joint_mask, load, 0.95)
-    return control_torque(gains, np.asarray(x, dtype=float), np.asarray(x_d, dtype=float), bounds)[TO_COMMAND]
+    return control_torque(gains, np.asarray(x, dtype=float), np.asarray(x_d, dtype=float), clip(model, load),
+                          desired_effort=np.asarray(u_d, dtype=float))[TO_COMMAND]
 
 
 def restore(peer: Peer) -> None:
@@ -320,6 +327,13 @@ def test_known_gains_by_label_and_joint_names(controller: Peer) -> None:
         for names in (('hip', 'ankle'), ('ankle', 'hip')):
             command = controller.command_for(x[:2], x[2:], names).values
             np.testing.assert_allclose(command, expected(model, K2, x, x_d, LOAD), rtol=1e-9, atol=1e-12)
+    u_d = (4.0, -9.0)  # the desired state's efforts are u_d, matched by name like its positions
+    controller.publish_desired(x_d[:2], x_d[2:], controller.stamp(FAR_FUTURE * 100 + 2), names=('hip', 'ankle'),
+                               u=u_d)
+    controller.settle(x[:2], x[2:], expected(model, K2, x, x_d, LOAD, u_d), [expected(model, K2, x, x_d, LOAD)])
+    command = controller.command_for(x[:2], x[2:]).values
+    np.testing.assert_allclose(command, expected(model, K2, x, x_d, LOAD, u_d), rtol=1e-9, atol=1e-12)
+    assert not np.allclose(command, expected(model, K2, x, x_d, LOAD))
     count = len(controller.commands)
     controller.observe(0.1)
     assert len(controller.commands) == count, 'a command without a joint state'
@@ -464,7 +478,7 @@ def test_silent_publisher_gives_fallback_then_recovery(peer: Peer, tmp_path: Pat
     last = peer.commands[-1].wall
     peer.spin_until(lambda: any(not np.any(c.values) for c in peer.commands[count:]), WAIT, 'zero fallback')
     fallback = [c.values for c in peer.commands[count:]]
-    stale_clip = effort_bounds(model.effort_limit, model.foot_joint_mask, 0.5, 0.95)
+    stale_clip = clip(model, 0.5)
     damping = np.clip(-200.0 * np.array(v), -stale_clip, stale_clip)[TO_COMMAND]
     kinds = ['zero' if not np.any(c) else 'damping' if np.allclose(c, damping) else f'unexpected {c}' for c in fallback]
     first_zero = kinds.index('zero')

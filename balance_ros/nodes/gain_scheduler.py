@@ -1,8 +1,9 @@
 """gain_scheduler: gains and desired state for the current or last detected push.
 
 For every /push/estimate it publishes /gain_scheduler/gains (K in the ``joints`` order, layout
-labelled with ``interfaces.gain_labels``) and then /gain_scheduler/desired_state (stamped with
-the estimate's stamp), both latched; at startup, before any estimate, the no-push schedule once,
+labelled with ``interfaces.gain_labels``) and then /gain_scheduler/desired_state (x_d in its
+positions and velocities, the desired efforts u_d in its efforts, stamped with the estimate's
+stamp), both latched; at startup, before any estimate, the no-push schedule once,
 stamped 0.  An estimate that cannot be decoded (wrong layout or label, wrong size, non-finite
 values, unknown kind, a stamp that is no time) is ignored and reported on /diagnostics once per
 episode.  Reported but still scheduled: estimates older than the previous one, lookups clamped
@@ -23,7 +24,6 @@ from balance_ros.core.io import interfaces
 from balance_ros.core.errors import BalanceError, ConfigError
 from balance_ros.core.control.gain_table import load_table
 from balance_ros.core.io.interfaces import PushEstimate
-from balance_ros.core.model.robot import load_model as load_fixed_base
 from balance_ros.core.control.scheduling import GainScheduler, Schedule, SchedulerSettings
 from balance_ros.nodes.common import (
     LATCHED, RELIABLE, WARN, Diagnostics, load_model, read_settings, resolve_path, run,
@@ -36,7 +36,7 @@ class GainSchedulerNode(Node):
     def __init__(self) -> None:
         super().__init__("gain_scheduler")
         st = read_settings(self, SchedulerSettings)
-        model = load_fixed_base(load_model(st).spec.urdf)
+        model = load_model(st)
         self._scheduler = GainScheduler(model, st, load_table(resolve_path(st.impulse_table), model),
                                         load_table(resolve_path(st.constant_table), model))
         self._labels = interfaces.gain_labels(st.joints, self._scheduler.state_names)
@@ -78,7 +78,7 @@ class GainSchedulerNode(Node):
 
     def _publish(self, schedule: Schedule, stamp: float) -> None:
         """Gains, then the desired state stamped ``stamp`` (s)."""
-        gains, desired = self._scheduler.in_command_order(schedule)
+        gains, desired, efforts = self._scheduler.in_command_order(schedule)
         message = Float64MultiArray()
         rows, cols = gains.shape
         message.layout.dim = [
@@ -92,6 +92,7 @@ class GainSchedulerNode(Node):
         state.name = list(self._scheduler.settings.joints)
         state.position = [float(x) for x in desired[:rows]]
         state.velocity = [float(x) for x in desired[rows:]]
+        state.effort = [float(x) for x in efforts]
         self._desired.publish(state)
 
 

@@ -1,8 +1,9 @@
-"""torque_controller node: τ = clip(−K(x − x_d)) on every valid joint state, safety first.
+"""torque_controller node: u = clip(u_d − K(x − x_d)) on every valid joint state, safety first.
 
-Subscribes /joint_states, /foot/wrench (reliable), /gain_scheduler/gains and
-/gain_scheduler/desired_state (latched); publishes /effort_controller/commands in the order
-of the ``joints`` parameter.  Validation, lockstep pairing, fallback and the torque guard
+Subscribes /joint_states and every foot's wrench (``foot_wrench_topics``; reliable),
+/gain_scheduler/gains and /gain_scheduler/desired_state (latched: x_d, and u_d in its efforts);
+publishes /effort_controller/commands in the order of the ``joints`` parameter, each foot's
+joints clipped by that foot's measured normal force.  Validation, lockstep pairing, fallback and the torque guard
 live in :mod:`balance_ros.core.control.safety` (its docstring lists the documented behaviours); this
 node converts messages, feeds the core, publishes its commands and reports its problems on
 /diagnostics once per episode.  A steady-clock timer at the control period drives the
@@ -12,6 +13,7 @@ use_sim_time, so a lockstep simulator waiting on a slow loop is not mistaken for
 
 from __future__ import annotations
 
+import functools
 import sys
 
 from builtin_interfaces.msg import Time
@@ -23,7 +25,6 @@ from std_msgs.msg import Float64MultiArray
 
 from balance_ros.core.control.gain_table import load_table
 from balance_ros.core.io.interfaces import DESIRED_STATE, EFFORT_COMMANDS, GAINS, JOINT_STATES
-from balance_ros.core.model.robot import load_model as load_fixed_base
 from balance_ros.core.control.safety import ControllerSettings, Output, Problem, SafeController, startup_schedule
 from balance_ros.nodes.common import (
     ERROR, LATCHED, RELIABLE, WARN, Diagnostics, load_model, read_settings, resolve_path, run,
@@ -40,17 +41,16 @@ class TorqueController(Node):
     def __init__(self) -> None:
         super().__init__("torque_controller")
         settings = read_settings(self, ControllerSettings)
-        robot = load_model(settings)
-        model = load_fixed_base(robot.spec.urdf)
-        foot_topic = settings.foot_topics([c.name for c in robot.contacts])[0]
+        model = load_model(settings)
         table = load_table(resolve_path(settings.startup_table), model)
         self._core = SafeController(settings, model, startup_schedule(table, model))
         self._diagnostics = Diagnostics(self)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._commands = self.create_publisher(Float64MultiArray, EFFORT_COMMANDS, RELIABLE)
         # Messages ready together are taken in subscription creation order: a period's foot
-        # wrench, gains and desired state before its joint state.
-        self.create_subscription(WrenchStamped, foot_topic, self._on_wrench, RELIABLE)
+        # wrenches, gains and desired state before its joint state.
+        for foot, topic in zip(self._core.feet, settings.foot_topics(self._core.feet)):
+            self.create_subscription(WrenchStamped, topic, functools.partial(self._on_wrench, foot), RELIABLE)
         self.create_subscription(Float64MultiArray, GAINS, self._on_gains, LATCHED)
         self.create_subscription(JointState, DESIRED_STATE, self._on_desired, LATCHED)
         self.create_subscription(JointState, JOINT_STATES, self._on_joint_state, RELIABLE)
@@ -62,10 +62,10 @@ class TorqueController(Node):
     def _ros_time(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
-    def _on_wrench(self, msg: WrenchStamped) -> None:
+    def _on_wrench(self, foot: str, msg: WrenchStamped) -> None:
         force, torque = msg.wrench.force, msg.wrench.torque
         self._apply(self._core.on_foot_wrench(
-            _seconds(msg.header.stamp), (force.x, force.y, force.z, torque.x, torque.y, torque.z)))
+            foot, _seconds(msg.header.stamp), (force.x, force.y, force.z, torque.x, torque.y, torque.z)))
 
     def _on_gains(self, msg: Float64MultiArray) -> None:
         dims = msg.layout.dim
@@ -73,7 +73,8 @@ class TorqueController(Node):
                                         msg.layout.data_offset))
 
     def _on_desired(self, msg: JointState) -> None:
-        self._apply(self._core.on_desired(_seconds(msg.header.stamp), msg.name, msg.position, msg.velocity))
+        self._apply(self._core.on_desired(_seconds(msg.header.stamp), msg.name, msg.position, msg.velocity,
+                                          msg.effort))
 
     def _on_joint_state(self, msg: JointState) -> None:
         self._apply(self._core.on_joint_state(_seconds(msg.header.stamp), msg.name, msg.position, msg.velocity,

@@ -58,7 +58,7 @@ def run_closed_loop(
     joints = robot.joint_names
     sim = Simulation(robot, SimulatorSettings(joints=joints))
     push_estimator = PushEstimator(model, replace(estimator or EstimatorSettings(), joints=joints))
-    gain_scheduler = GainScheduler(model, replace(scheduler or SchedulerSettings(), joints=joints),
+    gain_scheduler = GainScheduler(robot, replace(scheduler or SchedulerSettings(), joints=joints),
                                    impulse_table, constant_table)
     for request in requests:
         sim.request(request.stamp_ns * 1e-9, request.force, request.torque)
@@ -74,7 +74,7 @@ def run_closed_loop(
         state = np.concatenate([sample.position, sample.velocity])
         normals = np.array([sample.reactions[c.name].normal for c in robot.contacts])
         bounds = foot_bounds(robot.effort_limit, levers, normals, cop_margin)
-        tau = control_torque(schedule.gains, state, schedule.desired, bounds)
+        tau = control_torque(schedule.gains, state, schedule.desired, bounds, desired_effort=schedule.efforts)
         times.append(sample.time)
         positions.append(sample.position)
         velocities.append(sample.velocity)

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from balance_ros.core.errors import TableError
+from balance_ros.core.model.contact_robot import ContactRobot
 from balance_ros.core.model.robot import RobotModel
 from balance_ros.core.model.push import PushKind
 
@@ -194,13 +195,21 @@ class GainTable:
         """The entry at grid indices."""
         return self._grid[(size_index, height_index, direction_index)]
 
-    def check_model(self, model: RobotModel) -> None:
-        """Raise TableError unless the table was made for this model and joint order."""
+    def check_model(self, model: RobotModel | ContactRobot) -> None:
+        """Raise TableError unless the table was made for this model (its URDF, and the model file
+        where the table records one) and joint order."""
         name = self._name
+        urdf = model.spec.urdf if isinstance(model, ContactRobot) else model.urdf_path
         if self.urdf_sha256 != model.checksum:
             raise TableError(
-                f"{name}: made for URDF sha256 {self.urdf_sha256[:12]}…, but {model.urdf_path} has "
+                f"{name}: made for URDF sha256 {self.urdf_sha256[:12]}…, but {urdf} has "
                 f"{model.checksum[:12]}… (regenerate the table with balance-optimize)"
+            )
+        if isinstance(model, ContactRobot) and self.model_spec is not None \
+                and self.model_spec.sha256 != model.spec_checksum:
+            raise TableError(
+                f"{name}: made for model file sha256 {self.model_spec.sha256[:12]}…, but {model.spec.path} has "
+                f"{model.spec_checksum[:12]}… (regenerate the table with balance-optimize)"
             )
         if self.joints != model.joint_names:
             raise TableError(f"{name}: joint order {self.joints} differs from the model's {model.joint_names}")
@@ -499,7 +508,7 @@ def read_document(path: str | Path) -> Any:
         raise TableError(f"{path}: not valid JSON ({exc})") from exc
 
 
-def load_table(path: str | Path, model: RobotModel | None = None) -> GainTable:
+def load_table(path: str | Path, model: RobotModel | ContactRobot | None = None) -> GainTable:
     """Load and validate a table file (version 1 is migrated in memory: u_d = 0, efforts = joints);
     with ``model``, also check it was made for that model."""
     path = Path(path)

@@ -13,15 +13,18 @@ fresh foot wrench, a command paired in time, a finite torque):
 * Joint states, desired states: names matched to the model's joints by name, in any order;
   unknown, missing or duplicate names, a velocity or position list of the wrong length, or a
   non-finite value reject the message (``joint state rejected`` / ``desired state rejected``).
+  A desired state's efforts are u_d (one per name, or none: zeros).
 * Joint states stamped at or before the last one used are dropped (``joint state out of
   order``).  A rejected or dropped joint state gets no command.
 * Gains: the two layout labels (``interfaces.gain_labels``) name efforts and states; K is
   mapped by name into the model order.  Unknown, missing or duplicate names, dimension sizes
   that do not match the labels, a data length that does not match the dimensions, or a
   non-finite gain reject the message (``gains rejected``); the last valid gains stay in use.
+* The command is u = clip(u_d − K(x − x_d)) (``law.control_torque``), clipped per foot
+  (``law.foot_bounds``): each foot's joints to margin × min(limit, lever × that foot's normal force).
 * Startup: until valid gains / a valid desired state arrive, the startup table's entry for
-  no push (size 0 at the head, direction 0) is used, so the robot balances from the first
-  joint state without the scheduler.
+  no push (size 0 at the head, direction 0) is used (its K, x_d and u_d), so the robot balances
+  from the first joint state without the scheduler.
 * Lockstep pairing: once a desired state has been received, the command for a joint state
   stamped t_k goes out as soon as a desired state stamped ≥ t_k is held, else at the first
   timer tick after ``schedule_timeout`` (wall) with the latest schedule (``schedule late``).
@@ -29,11 +32,12 @@ fresh foot wrench, a command paired in time, a finite torque):
   the latest schedule (``schedule late``: the scheduler is more than a period behind).  Before
   any desired state there is no scheduler to wait for: commands go out at once.  The latest
   valid gains and desired state are held whatever their stamps (gains carry none).
-* Foot load = F_z / body weight of the latest finite foot wrench, used when its stamp is
-  within ``foot_load_timeout`` control periods of the joint state's stamp.  Otherwise (never
-  received, or old) the foot joints are clipped as if the load were
-  ``min(stale_foot_load, last valid load)`` (``foot load stale``).  A wrench with a
-  non-finite component is ignored (``foot wrench rejected``).
+* Each foot's normal force is F_z of its latest finite wrench (the sensor frame's z, up for a foot
+  on the ground), used when its stamp is within ``foot_load_timeout`` control periods of the joint
+  state's stamp.  Otherwise (never received, or old) that foot's joints are clipped as if its
+  normal force were ``min(stale_foot_load × its upright normal force, its last valid one)``
+  (``foot load stale``, naming the feet).  A wrench with a non-finite component is ignored
+  (``foot wrench rejected``).
 * Stale joint states: no valid joint state for ``stale_periods`` control periods of ROS-clock
   time (checked at each timer tick, one per control period) → a fallback command every tick
   (``joint states stale``): ``damping`` gives τ = −D v_last while the last valid velocity is
@@ -54,12 +58,13 @@ from typing import Any
 
 import numpy as np
 
-from balance_ros.core.control.law import control_torque, effort_bounds
+from balance_ros.core.control.law import control_torque, foot_bounds
 from balance_ros.core.errors import ConfigError, TableError
 from balance_ros.core.control.gain_table import GainTable
 from balance_ros.core.io.interfaces import parse_gain_labels
 from balance_ros.core.model.joints import name_indices
-from balance_ros.core.model.robot import RobotModel
+from balance_ros.core.model.contact_robot import ContactRobot
+from balance_ros.core.optimization.statics import Statics
 from balance_ros.core.settings import RobotSettings, positive, require, setting
 
 JOINT_REJECTED = "joint state rejected"
@@ -98,11 +103,14 @@ class ControllerSettings(RobotSettings):
     schedule_timeout: float = setting(
         0.05, "wall seconds to wait for a desired state stamped >= the joint state's before commanding "
               "with the latest schedule")
-    cop_margin: float = setting(0.95, "foot joints' clip = effort limit x foot load x this margin")
+    cop_margin: float = setting(
+        0.95, "each foot's joints are clipped to this margin x min(effort limit, sole lever x the foot's "
+              "measured normal force)")
     foot_load_timeout: int = setting(
         5, "a foot wrench stamped more than this many control periods from the joint state is stale")
     stale_foot_load: float = setting(
-        0.5, "foot load assumed for the clip while the foot wrench is stale (never more than the last valid load)")
+        0.5, "while a foot's wrench is stale, its clip assumes this fraction of its upright normal force "
+             "(never more than its last valid one)")
     fallback: str = setting("damping", "command while joint states are stale: 'damping' or 'zero'")
     damping: float = setting(20.0, "damping gain D (N m s/rad) of the fallback tau = -D v_last")
     damping_periods: int = setting(
@@ -155,10 +163,11 @@ class Output:
 
 @dataclass(frozen=True)
 class Schedule:
-    """Gains and desired state in model order."""
+    """Gains K (nu × nx), desired state x_d (nx,) and desired efforts u_d (nu,), in model order."""
 
     gains: np.ndarray
     desired: np.ndarray
+    efforts: np.ndarray
 
 
 def _finite(values: Sequence[float], what: str) -> np.ndarray:
@@ -214,13 +223,22 @@ def fallback_torque(mode: str, damping: float, velocity: np.ndarray | None, boun
         return np.clip(-damping * velocity, -bounds, bounds)
 
 
-def startup_schedule(table: GainTable, model: RobotModel) -> Schedule:
+def match_efforts(names: Sequence[str], efforts: Sequence[float], expected_joints: Sequence[str]) -> np.ndarray:
+    """A desired state's efforts u_d in the order of ``expected_joints``; none at all: zeros."""
+    if len(efforts) == 0:
+        return np.zeros(len(expected_joints))
+    if len(efforts) != len(names):
+        raise ConfigError(f"desired state: {len(names)} names but {len(efforts)} efforts (give one per name, or none)")
+    return _finite(efforts, "desired state efforts")[name_indices(names, expected_joints, "desired state")]
+
+
+def startup_schedule(table: GainTable, model: ContactRobot) -> Schedule:
     """The table's no-push schedule: size 0, at the head, direction 0 (TableError if it does not fit)."""
     table.check_model(model)
     if table.states != model.state_names:
         raise TableError(f"{table.path}: state order {table.states} differs from the model's {model.state_names}")
     lookup = table.lookup(0.0, model.head_height(), 0.0)
-    return Schedule(lookup.gains, lookup.desired)
+    return Schedule(lookup.gains, lookup.desired, lookup.u_desired)
 
 
 @dataclass(frozen=True)
@@ -239,28 +257,37 @@ class SafeController:
     a silent robot (or a realtime simulator) does.  ``clock`` defaults to ``now``.
     """
 
-    def __init__(self, settings: ControllerSettings, model: RobotModel, startup: Schedule) -> None:
+    def __init__(self, settings: ControllerSettings, model: ContactRobot, startup: Schedule) -> None:
         self._settings = settings
         self._model = model
         # model joint m is command entry where[m]; the command lists tau in the inverse order
         where = name_indices(settings.joints, model.joint_names, "parameter 'joints'")
         self._command_index = np.argsort(where)
         self._limit = np.asarray(model.effort_limit, dtype=float)
-        self._mask = np.asarray(model.foot_joint_mask, dtype=float)
+        self._levers = model.foot_levers()
+        self._feet = tuple(c.name for c in model.contacts)
+        upright = Statics(model).upright.wrenches
+        self._upright_normal = np.array([upright[name][2] for name in self._feet])
         self._gains = np.array(startup.gains, dtype=float)
         self._desired = np.array(startup.desired, dtype=float)
+        self._efforts = np.array(startup.efforts, dtype=float)
         self._desired_stamp: float | None = None
-        self._load: float | None = None
-        self._wrench_stamp: float | None = None
+        self._normal = np.full(len(self._feet), np.nan)  # nan: no valid wrench yet
+        self._wrench_stamp = np.full(len(self._feet), np.nan)
         self._last_stamp: float | None = None
         self._last_clock: float | None = None
         self._last_velocity: np.ndarray | None = None
         self._pending: _Pending | None = None
 
     @property
+    def feet(self) -> tuple[str, ...]:
+        """The feet whose wrenches the controller takes (model contact order)."""
+        return self._feet
+
+    @property
     def schedule(self) -> Schedule:
-        """The gains and desired state in use."""
-        return Schedule(self._gains.copy(), self._desired.copy())
+        """The gains, desired state and desired efforts in use."""
+        return Schedule(self._gains.copy(), self._desired.copy(), self._efforts.copy())
 
     def on_gains(self, labels: Sequence[str], sizes: Sequence[int], data: Sequence[float], offset: int) -> Output:
         """A gains message (layout labels and sizes, data, data offset)."""
@@ -272,14 +299,17 @@ class SafeController:
         return Output(None, (Cleared(GAINS_REJECTED),))
 
     def on_desired(self, stamp: float, names: Sequence[str], positions: Sequence[float],
-                   velocities: Sequence[float]) -> Output:
-        """A desired state; commands a waiting joint state it is stamped for."""
+                   velocities: Sequence[float], efforts: Sequence[float] = ()) -> Output:
+        """A desired state (x_d, and u_d in its efforts: none means zeros); commands a waiting
+        joint state it is stamped for."""
         try:
             q, v = match_joint_state(names, positions, velocities, self._model.joint_names)
+            u = match_efforts(names, efforts, self._model.joint_names)
         except ConfigError as exc:
             return Output(None, (Problem(DESIRED_REJECTED, f"kept the last valid desired state: {exc}",
                                          values={"reason": str(exc), "stamp": stamp}),))
         self._desired = np.concatenate([q, v])
+        self._efforts = u
         self._desired_stamp = stamp
         events: list[Event] = [Cleared(DESIRED_REJECTED)]
         if self._pending is None or stamp < self._pending.stamp:
@@ -288,14 +318,15 @@ class SafeController:
         events.append(Cleared(SCHEDULE_LATE))
         return self._command(pending.stamp, pending.state, events)
 
-    def on_foot_wrench(self, stamp: float, wrench: Sequence[float]) -> Output:
-        """A foot wrench (force xyz, torque xyz) stamped ``stamp``."""
+    def on_foot_wrench(self, foot: str, stamp: float, wrench: Sequence[float]) -> Output:
+        """A foot's wrench (force xyz, torque xyz in its sensor frame) stamped ``stamp``."""
+        index = self._feet.index(foot)
         values = np.asarray(wrench, dtype=float)
         if not np.all(np.isfinite(values)):
-            return Output(None, (Problem(WRENCH_REJECTED, f"ignored a foot wrench with values {values.tolist()}",
-                                         values={"stamp": stamp}),))
-        self._load = float(values[2] / self._model.weight)
-        self._wrench_stamp = stamp
+            return Output(None, (Problem(WRENCH_REJECTED, f"ignored a wrench of {foot} with values {values.tolist()}",
+                                         values={"foot": foot, "stamp": stamp}),))
+        self._normal[index] = values[2]
+        self._wrench_stamp[index] = stamp
         return Output(None, (Cleared(WRENCH_REJECTED),))
 
     def on_joint_state(self, stamp: float, names: Sequence[str], positions: Sequence[float],
@@ -338,7 +369,7 @@ class SafeController:
             return Output(None)
         self._last_stamp = None
         velocity = self._last_velocity if age < settings.damping_periods * settings.control_period else None
-        bounds = self._bounds(self._stale_load())
+        bounds = self._bounds(self._stale_normals(np.ones(len(self._feet), dtype=bool)))
         tau = fallback_torque(settings.fallback, settings.damping, velocity, bounds)
         problem = Problem(STALE, f"no valid joint state for {age:.3f} s: {settings.fallback} fallback",
                           error=True, values={"age": age, "fallback": settings.fallback})
@@ -348,25 +379,30 @@ class SafeController:
         return Problem(SCHEDULE_LATE, f"commanded the joint state of {stamp} with the latest schedule: {why}",
                        values={"stamp": stamp, "desired_stamp": self._desired_stamp})
 
-    def _stale_load(self) -> float:
-        load = self._settings.stale_foot_load
-        return load if self._load is None else min(load, self._load)
+    def _stale_normals(self, stale: np.ndarray) -> np.ndarray:
+        """Each foot's normal force for the clip: the measured one, or for a ``stale`` foot the
+        fraction ``stale_foot_load`` of its upright one (never more than its last valid one)."""
+        assumed = self._settings.stale_foot_load * self._upright_normal
+        return np.where(stale, np.fmin(assumed, self._normal), self._normal)
 
-    def _bounds(self, load: float) -> np.ndarray:
-        return effort_bounds(self._limit, self._mask, load, self._settings.cop_margin)
+    def _bounds(self, normals: np.ndarray) -> np.ndarray:
+        return foot_bounds(self._limit, self._levers, normals, self._settings.cop_margin)
 
     def _command(self, stamp: float, state: np.ndarray, events: list[Event]) -> Output:
         timeout = self._settings.foot_load_timeout * self._settings.control_period
-        if self._wrench_stamp is not None and abs(stamp - self._wrench_stamp) <= timeout + 1e-9:
-            load = self._load
-            events.append(Cleared(FOOT_STALE))
+        with np.errstate(invalid="ignore"):
+            stale = ~(np.abs(stamp - self._wrench_stamp) <= timeout + 1e-9)
+        normals = self._stale_normals(stale)
+        if stale.any():
+            feet = [f for f, s in zip(self._feet, stale) if s]
+            events.append(Problem(FOOT_STALE, f"no wrench of {', '.join(feet)} within {timeout} s of {stamp}: "
+                                  f"their joints clipped at normal force(s) {normals[stale].round(3).tolist()} N",
+                                  values={"stamp": stamp, "feet": ",".join(feet)}))
         else:
-            load = self._stale_load()
-            events.append(Problem(FOOT_STALE, f"no foot wrench within {timeout} s of {stamp}: foot joints "
-                                  f"clipped at load {load}",
-                                  values={"stamp": stamp, "wrench_stamp": self._wrench_stamp}))
+            events.append(Cleared(FOOT_STALE))
         with np.errstate(all="ignore"):
-            tau = control_torque(self._gains, state, self._desired, self._bounds(load))
+            tau = control_torque(self._gains, state, self._desired, self._bounds(normals),
+                                 desired_effort=self._efforts)
         return self._publish(tau, events)
 
     def _publish(self, tau: np.ndarray, events: list[Event]) -> Output:

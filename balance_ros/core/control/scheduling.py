@@ -19,7 +19,7 @@ import numpy as np
 from balance_ros.core.errors import ConfigError, TableError
 from balance_ros.core.control.gain_table import GainTable
 from balance_ros.core.io.interfaces import PushEstimate
-from balance_ros.core.model.robot import RobotModel
+from balance_ros.core.model.contact_robot import ContactRobot
 from balance_ros.core.model.push import PushKind
 from balance_ros.core.settings import RobotSettings, require, setting
 
@@ -56,10 +56,12 @@ class SchedulerSettings(RobotSettings):
 
 @dataclass(frozen=True)
 class Schedule:
-    """Gains and desired state (model joint order) for a push, and how they were found."""
+    """Gains K (nu × nx), desired state x_d (nx,) and desired efforts u_d (nu,) for a push (model
+    joint order), and how they were found."""
 
     gains: np.ndarray
     desired: np.ndarray
+    efforts: np.ndarray
     kind: PushKind
     size: float
     height: float
@@ -78,7 +80,7 @@ class Schedule:
 class GainScheduler:
     """Chooses the table and looks up the gains for each push estimate."""
 
-    def __init__(self, model: RobotModel, settings: SchedulerSettings,
+    def __init__(self, model: ContactRobot, settings: SchedulerSettings,
                  impulse_table: GainTable, constant_table: GainTable) -> None:
         self.model = model
         self.settings = settings
@@ -105,11 +107,12 @@ class GainScheduler:
         joints = self.settings.joints
         return tuple(f"{j}.position" for j in joints) + tuple(f"{j}.velocity" for j in joints)
 
-    def in_command_order(self, schedule: Schedule) -> tuple[np.ndarray, np.ndarray]:
-        """K (efforts × states) and x_d permuted from model order to the ``joints`` order."""
-        n = self.model.nq
+    def in_command_order(self, schedule: Schedule) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """K (efforts × states), x_d and u_d permuted from model order to the ``joints`` order."""
+        n = self.model.nu
         states = np.concatenate([self._order, n + self._order])
-        return schedule.gains[np.ix_(self._order, states)], schedule.desired[states]
+        return (schedule.gains[np.ix_(self._order, states)], schedule.desired[states],
+                schedule.efforts[self._order])
 
     def rest(self, reason: str = "no push") -> Schedule:
         """The no-push schedule: the impulse table at size 0."""
@@ -151,5 +154,5 @@ class GainScheduler:
 
     def _lookup(self, kind: PushKind, size: float, height: float, direction: float, reason: str) -> Schedule:
         found = self._tables[kind].lookup(size, height, direction)
-        return Schedule(found.gains, found.desired, kind, size, height, direction, found.clamped,
+        return Schedule(found.gains, found.desired, found.u_desired, kind, size, height, direction, found.clamped,
                         found.recovered_paper, found.recovered_physical, reason)
