@@ -24,9 +24,13 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
+from factory import robot
+from balance_ros.core.control.law import control_torque, foot_bounds
 from balance_ros.core.io import interfaces
 from balance_ros.core.optimization.config import load_optimize_config
+from balance_ros.core.optimization.constrained_lqr import lqr_gains as manifold_lqr_gains
 from balance_ros.core.optimization.lqr import lqr_gains
+from balance_ros.core.optimization.statics import Statics
 from balance_ros.core.model.robot import RobotModel
 from balance_ros.core.optimization.rollout import RolloutFactory
 from balance_ros.core.model.joints import JointOrder
@@ -362,3 +366,99 @@ def test_bad_parameter_exits_2(tmp_path: Path) -> None:
     process = start_simulator(log, 'mode:=bogus')
     assert process.wait(timeout=60) == 2
     assert "parameter 'mode'" in log.read_text()
+
+
+def test_lateral_feet_phase_and_lift_episodes(context: Context, tmp_path: Path) -> None:
+    """The lateral model over DDS: one wrench topic per foot (frame = the foot), knee states in m and
+    N (their upright force at rest), the phase in the loop status, and a sideways head impulse that
+    lifts the right foot: an OK episode 'right_foot lifted' from lift-off to touchdown, during which
+    that foot's wrench is zero; a reset ends a lift episode too."""
+    lateral = robot('lateral')
+    statics = Statics(lateral)
+    gains = manifold_lqr_gains(statics.dynamics, statics.upright, np.zeros(3), None)
+    levers, joints = lateral.foot_levers(), lateral.joint_names
+    log = tmp_path / 'lateral.log'
+    node = Node('lateral_test_peer', context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    feet: dict[str, dict[int, WrenchStamped]] = {c.name: {} for c in lateral.contacts}
+    states: list[JointState] = []
+    statuses: list[DiagnosticStatus] = []
+    answering = [True]
+    for contact in lateral.contacts:
+        node.create_subscription(WrenchStamped, interfaces.foot_wrench_topic(contact.name),
+                                 lambda m, name=contact.name: feet[name].__setitem__(ns(m.header.stamp), m), RELIABLE)
+    node.create_subscription(DiagnosticArray, interfaces.DIAGNOSTICS, lambda m: statuses.extend(m.status), RELIABLE)
+    commands = node.create_publisher(Float64MultiArray, interfaces.EFFORT_COMMANDS, RELIABLE)
+    pushes = node.create_publisher(WrenchStamped, interfaces.PUSH_REQUEST, RELIABLE)
+    reset = node.create_client(Trigger, interfaces.RESET_SERVICE)
+
+    def on_state(msg: JointState) -> None:
+        states.append(msg)
+        if not answering[0]:
+            return
+        order = JointOrder(joints, msg.name)
+        x = np.concatenate([order.to_model(msg.position), order.to_model(msg.velocity)])
+        normals = [feet[c.name][max(feet[c.name])].wrench.force.z if feet[c.name] else 0.0 for c in lateral.contacts]
+        bounds = foot_bounds(lateral.effort_limit, levers, np.array(normals), 0.95)
+        u = control_torque(gains, x, np.zeros(lateral.nx), bounds, desired_effort=statics.upright.efforts)
+        commands.publish(Float64MultiArray(data=order.from_model(u).tolist()))
+
+    node.create_subscription(JointState, interfaces.JOINT_STATES, on_state, RELIABLE)
+    process = start_simulator(log, f'model:={lateral.spec.path}', f'joints:=[{",".join(joints)}]',
+                              f'control_period:={lateral.spec.control_period}', 'lockstep_timeout:=2.0')
+
+    def spin_until(condition: Callable[[], bool], what: str) -> None:
+        deadline = time.monotonic() + 3 * WAIT
+        while not condition():
+            assert process.poll() is None, f'simulator exited waiting for {what}:\n{log.read_text()[-3000:]}'
+            assert time.monotonic() < deadline, f'timed out waiting for {what}'
+            executor.spin_once(timeout_sec=0.02)
+
+    def episode(prefix: str, after: int = 0) -> int:
+        spin_until(lambda: any(s.name == 'simulator' and s.level == OK and s.message.startswith(prefix)
+                               for s in statuses[after:]), f'diagnostic {prefix!r}')
+        return len(statuses)
+
+    def push(size: float) -> None:
+        now = ns(states[-1].header.stamp)
+        for begin, force in ((now + 50_000_000, 10 * size), (now + 150_000_000, 0.0)):
+            msg = WrenchStamped()
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(begin, 1_000_000_000)
+            f, m = interfaces.PushWrench(force, lateral.head_height(), -math.pi / 2).to_wrench()  # towards +y
+            msg.wrench.force.x, msg.wrench.force.y, msg.wrench.force.z = map(float, f)
+            msg.wrench.torque.x, msg.wrench.torque.y, msg.wrench.torque.z = map(float, m)
+            pushes.publish(msg)
+
+    try:
+        spin_until(lambda: len(states) >= 20, 'the first joint states')
+        first = states[0]
+        assert list(first.name) == list(joints)
+        knee = list(first.name).index('left_knee')
+        assert first.effort[knee] == pytest.approx(statics.upright.efforts[joints.index('left_knee')], rel=1e-9)
+        assert first.effort[knee] == pytest.approx(192.4, abs=0.1)
+        stamp = ns(states[5].header.stamp)
+        for contact in lateral.contacts:
+            assert feet[contact.name][stamp].header.frame_id == contact.spec.frame
+            assert feet[contact.name][stamp].wrench.force.z == pytest.approx(lateral.weight / 2, rel=1e-3)
+        spin_until(lambda: any(s.name == 'simulator/loop' and s.message == 'lockstep' for s in statuses), 'loop status')
+        loop = next(s for s in statuses if s.name == 'simulator/loop' and s.message == 'lockstep')
+        assert {kv.key: kv.value for kv in loop.values}['phase'] == 'left_foot,right_foot'
+        spin_until(lambda: pushes.get_subscription_count() > 0, 'the push subscription')
+        push(7.0)
+        lifted = episode('right_foot lifted: off the ground')
+        episode('right_foot lifted: touched down', lifted)
+        airborne = [w for w in feet['right_foot'].values() if w.wrench.force.z == 0.0]
+        assert airborne and all(w.wrench.force.y == 0.0 for w in airborne)
+        push(7.0)  # again, and reset while the foot is up
+        answering[0] = False
+        lifted = episode('right_foot lifted: off the ground', lifted)
+        spin_until(reset.service_is_ready, 'the reset service')
+        future = reset.call_async(Trigger.Request())
+        spin_until(future.done, 'the reset')
+        answering[0] = True
+        on_state(states[-1])
+        episode('right_foot lifted: reset to rest', lifted)
+    finally:
+        node.destroy_node()
+        stop(process, log)

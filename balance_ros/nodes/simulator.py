@@ -17,7 +17,7 @@ wrong size or with non-finite values is ignored (the last good one stays, and in
 does not end the wait); a push request that is not a horizontal force at a height on the body,
 or is stamped before the last applied push, is ignored; one stamped in the past is applied at
 once ("push late").  A foot leaving the ground is an OK-level /diagnostics episode ('<foot> lifted',
-from the lift-off to the touchdown); the phase (the feet on the ground) is the key-value ``phase``
+from the lift-off to the touchdown or a reset); the phase (the feet on the ground) is the key-value ``phase``
 of the 1 Hz 'simulator/loop' status.  A fall is an ERROR ('fell: …'); the robot stays frozen until
 /simulator/reset.  Commands received between a reset and the next published state were computed
 for the old state and are discarded (in lockstep the period is held at zero torque, so the next
@@ -65,6 +65,11 @@ BEHIND_PERIODS = 5
 """Control periods the physics may lag wall time before it skips ahead ("behind real time")."""
 BEHIND_CLEAR = 1.0
 """Wall seconds on schedule after which a "behind real time" episode ends (realtime mode)."""
+
+
+def _lifted(foot: str) -> str:
+    """The /diagnostics episode of a foot off the ground."""
+    return f"{foot} lifted"
 
 
 def stamp(seconds: float) -> Time:
@@ -174,6 +179,9 @@ class SimulatorNode(Node):
             self._engine.reset()
             self._reset_pending = True
             now = self._engine.time
+        self._drain_reports()  # contact events of before the reset, then end their episodes
+        for contact in self._contacts:
+            self._diagnostics.clear(_lifted(contact.name), "reset to rest")
         self._sync_fall()
         response.success = True
         response.message = f"reset to rest at t = {now:.3f} s"
@@ -298,7 +306,7 @@ class SimulatorNode(Node):
     def _contact_report(self, when: float, event: str) -> Callable[[], None]:
         """A foot's lift-off starts its 'lifted' episode, its touchdown ends it."""
         kind, _, foot = event.partition(":")
-        key = f"{foot} lifted"
+        key = _lifted(foot)
         if kind == "lift_off":
             return lambda: self._diagnostics.problem(key, OK, f"off the ground from t = {when:.3f} s",
                                                      foot=foot, time=when)
