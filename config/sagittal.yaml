@@ -28,6 +28,8 @@ push_estimator:
     release_threshold: 2.5  # estimated push force (N) below which a push ends (at most onset_threshold)
     impulse_max_duration: 0.15  # a push that ends within this time (s) of its onset is an impulse, a longer one is constant
     max_gap: 0.1  # longest time (s) between two updates; after a longer gap (or a jump back in time) the observers restart
+    wrench_window: 0.001  # the foot wrenches are readings averaged over this time (s) before their stamp: the simulator's physics_dt (its readings are its last physics step); 0 for instantaneous sensors
+    contact_threshold: 5.0  # a foot is on the ground while its measured normal force (N) is above this; the base is placed on such a foot (the push contact if it is down)
 
 gain_scheduler:
   ros__parameters:

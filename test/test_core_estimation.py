@@ -1,12 +1,14 @@
 """Push estimation from simulated joint states and foot wrenches (core.estimation, no DDS).
 
-The robot is simulated with core.dynamics at 1 ms under an LQR controller (upright LQR, or the
-LQR at a constant push's lean while it acts) with the torque held over each 10 ms period; the
-estimator sees what the simulator publishes at each period boundary t_k: the state, the torque
-held up to t_k and the ground reaction at t_k under that torque (or, as the simulator engine
-core.simulation does, the reaction of the last 1 ms step, which is checked on the engine itself
-too).  Accuracy targets: constant push size error < 5 %, height error < 5 cm, impulse error < 5 %,
-detection within 20 ms.
+The sagittal robot is simulated with the fixed-base core.dynamics at 1 ms under an LQR controller
+(upright LQR, or the LQR at a constant push's lean while it acts) with the torque held over each
+10 ms period; the estimator (on the model file's contact robot, the bolted foot's frame being the
+world's) sees what the simulator publishes at each period boundary t_k: the state, the torque held
+up to t_k and the ground reaction at t_k under that torque (an instantaneous reading:
+wrench_window 0), or, as the simulator engine core.simulation does, the reaction of the last 1 ms
+step (wrench_window 1 ms), which is checked on the engine itself too, for both models (the lateral
+one's two feet, sideways pushes, feet that lift and land).  Accuracy targets: constant push size
+error < 5 %, height error < 5 cm, impulse error < 5 %, detection within 20 ms.
 """
 from __future__ import annotations
 
@@ -19,7 +21,7 @@ import pytest
 
 from factory import robot
 from balance_ros.core.optimization.config import load_optimize_config
-from balance_ros.core.control.law import control_torque, effort_bounds
+from balance_ros.core.control.law import control_torque, effort_bounds, foot_bounds
 from balance_ros.core.dynamics.rigid import Dynamics
 from balance_ros.core.optimization.equilibrium import equilibrium
 from balance_ros.core.errors import ConfigError
@@ -27,7 +29,11 @@ from balance_ros.core.estimation.observer import (EstimatorSettings, PushEstimat
                                          joint_state_arrays)
 from balance_ros.core.io.interfaces import PushEstimate, PushWrench
 from balance_ros.core.optimization.lqr import lqr_gains
+from balance_ros.core.dynamics.contact import ContactDynamics
+from balance_ros.core.model.contact_robot import ContactRobot
 from balance_ros.core.model.robot import RobotModel
+from balance_ros.core.optimization.constrained_lqr import lqr_gains as manifold_lqr_gains
+from balance_ros.core.optimization.statics import Statics
 from balance_ros.core.model.push import Push, PushKind
 from balance_ros.core.optimization.rollout import RolloutFactory
 from balance_ros.core.dynamics.simulation import Simulation as SimulationEngine
@@ -108,11 +114,19 @@ class Simulation:
         return samples
 
 
-def estimate_all(model: RobotModel, samples: list[Sample], settings: EstimatorSettings | None = None,
-                 ) -> list[PushEstimate]:
-    """Feed every sample to a fresh estimator."""
-    estimator = PushEstimator(model, settings or EstimatorSettings())
-    return [estimator.update(s.stamp, s.q, s.v, s.effort, s.force, s.moment) for s in samples]
+INSTANT = EstimatorSettings(wrench_window=0.0)
+"""The estimator's settings for this file's instantaneous wrench readings."""
+
+
+def wrenches(sample: Sample) -> list[np.ndarray]:
+    """The sagittal foot's wrench (world frame = the bolted foot's, about the sole centre)."""
+    return [np.concatenate([sample.force, sample.moment])]
+
+
+def estimate_all(samples: list[Sample], settings: EstimatorSettings = INSTANT) -> list[PushEstimate]:
+    """Feed every (sagittal) sample to a fresh estimator."""
+    estimator = PushEstimator(robot('sagittal'), settings)
+    return [estimator.update(s.stamp, s.q, s.v, s.effort, wrenches(s)) for s in samples]
 
 
 @pytest.fixture(scope='module')
@@ -134,12 +148,11 @@ IMPULSES = [  # size N·s, height m (legs below 0.661 m, torso above), direction
 
 
 @pytest.mark.parametrize('size, height, direction, start', IMPULSES)
-def test_impulse_accuracy(simulation: Simulation, sagittal_model: RobotModel,
-                          size: float, height: float, direction: float, start: float) -> None:
+def test_impulse_accuracy(simulation: Simulation, size: float, height: float, direction: float, start: float) -> None:
     """An impulse is detected within 20 ms, never taken for a constant push, and once it ended
     is kept as IMPULSE with its integrated size (< 5 %), height (< 5 cm) and direction."""
     push = Push(PushKind.IMPULSE, size, height, direction, start=start)
-    estimates = estimate_all(sagittal_model, simulation.run([push], 1.5))
+    estimates = estimate_all(simulation.run([push], 1.5))
     assert _detection_delay(estimates, push) <= DETECTION_DELAY
     assert all(e.kind is not PushKind.CONSTANT for e in estimates)
     running = [e for e in estimates if e.kind is PushKind.IMPULSE and e.force > 0]
@@ -158,12 +171,11 @@ CONSTANTS = [  # size N, height m, direction; each acts from 0.5043 s for 1.5 s
 
 
 @pytest.mark.parametrize('size, height, direction', CONSTANTS)
-def test_constant_accuracy(simulation: Simulation, sagittal_model: RobotModel,
-                           size: float, height: float, direction: float) -> None:
+def test_constant_accuracy(simulation: Simulation, size: float, height: float, direction: float) -> None:
     """A constant push is an IMPULSE prediction (force × 0.1 s) for its first 0.15 s, then CONSTANT
     sized by its force (< 5 %) at its height (< 5 cm); after it ends the estimate is no push."""
     push = Push(PushKind.CONSTANT, size, height, direction, start=0.5043, duration=1.5)
-    estimates = estimate_all(sagittal_model, simulation.run([push], 2.6))
+    estimates = estimate_all(simulation.run([push], 2.6))
     assert _detection_delay(estimates, push) <= DETECTION_DELAY
     during = [e for e in estimates if push.start + 0.2 <= e.stamp < push.start + push.duration]
     assert during and all(e.kind is PushKind.CONSTANT for e in during)
@@ -177,23 +189,23 @@ def test_constant_accuracy(simulation: Simulation, sagittal_model: RobotModel,
     assert after and all(e.kind is None and e.size == 0.0 and e.force == 0.0 for e in after)
 
 
-def test_short_push_is_impulse_and_longer_one_constant(simulation: Simulation, sagittal_model: RobotModel) -> None:
+def test_short_push_is_impulse_and_longer_one_constant(simulation: Simulation) -> None:
     """A 0.12 s push (within impulse_max_duration) ends as an impulse; a 0.3 s one is constant and
     leaves no push behind."""
     short = Push(PushKind.CONSTANT, 40.0, 1.1, FORWARD, start=0.5043, duration=0.12)
-    final = estimate_all(sagittal_model, simulation.run([short], 1.2))[-1]
+    final = estimate_all(simulation.run([short], 1.2))[-1]
     assert final.kind is PushKind.IMPULSE and final.size == pytest.approx(40.0 * 0.12, rel=SIZE_TOLERANCE)
     longer = replace(short, duration=0.3)
-    estimates = estimate_all(sagittal_model, simulation.run([longer], 1.2))
+    estimates = estimate_all(simulation.run([longer], 1.2))
     assert any(e.kind is PushKind.CONSTANT for e in estimates)
     assert estimates[-1].kind is None
 
 
-def test_last_impulse_kept_until_next_onset(simulation: Simulation, sagittal_model: RobotModel) -> None:
+def test_last_impulse_kept_until_next_onset(simulation: Simulation) -> None:
     """The ended impulse stays the estimate until the next push starts, which then replaces it."""
     first = Push(PushKind.IMPULSE, 4.0, 1.1, FORWARD, start=0.3043)
     second = Push(PushKind.IMPULSE, 8.0, 0.5, BACKWARD, start=1.5071)
-    estimates = estimate_all(sagittal_model, simulation.run([first, second], 2.5))
+    estimates = estimate_all(simulation.run([first, second], 2.5))
     between = [e for e in estimates if 0.5 <= e.stamp < second.start]
     assert between and all(e.kind is PushKind.IMPULSE and e.force == 0.0 for e in between)
     assert all(e.size == pytest.approx(4.0, rel=SIZE_TOLERANCE) and e.impulse == e.size for e in between)
@@ -206,95 +218,110 @@ def test_last_impulse_kept_until_next_onset(simulation: Simulation, sagittal_mod
 
 
 @pytest.mark.parametrize('kind, size', [(PushKind.IMPULSE, 6.0), (PushKind.CONSTANT, 30.0)])
-def test_wrench_of_last_physics_step_is_fine_too(simulation: Simulation, sagittal_model: RobotModel,
-                                                 kind: PushKind, size: float) -> None:
+def test_wrench_of_last_physics_step_is_fine_too(simulation: Simulation, kind: PushKind, size: float) -> None:
     """A simulator that reports the reaction of its last 1 ms step still meets the targets."""
     push = Push(kind, size, HEAD, BACKWARD, start=0.5043, duration=1.0)
-    final = estimate_all(sagittal_model, simulation.run([push], 1.4, last_step_wrench=True))[-1]
+    final = estimate_all(simulation.run([push], 1.4, last_step_wrench=True), EstimatorSettings(wrench_window=0.001))[-1]
     assert final.kind is kind
     assert abs(final.size - size) < SIZE_TOLERANCE * size and abs(final.height - HEAD) < HEIGHT_TOLERANCE
 
 
 @pytest.mark.parametrize('kind, size, height', [(PushKind.IMPULSE, 6.0, 1.1), (PushKind.IMPULSE, 4.0, 0.5),
                                                   (PushKind.CONSTANT, 20.0, 1.2)])
-def test_on_the_simulator_engine(simulation: Simulation, sagittal_model: RobotModel,
-                                 kind: PushKind, size: float, height: float) -> None:
+def test_on_the_simulator_engine(simulation: Simulation, kind: PushKind, size: float, height: float) -> None:
     """The simulator's own engine (core.simulation: push applied at its stamp, effort and foot
-    wrench of the last physics step) under the upright LQR: the targets hold too."""
-    model = sagittal_model
-    engine = SimulationEngine(robot('sagittal'), SimulatorSettings())
-    push = Push(kind, size, height, FORWARD, start=0.5043, duration=math.inf)
-    force, moment = PushWrench(push.force, height, FORWARD).to_wrench()
-    engine.request(push.start, force, moment)
-    if kind is PushKind.IMPULSE:
-        engine.request(push.start + push.length, np.zeros(3), np.zeros(3))
-    estimator, estimates = PushEstimator(model, EstimatorSettings()), []
-    sample = engine.sample()
-    for _ in range(150):
-        ground = sample.reactions['foot']  # the bolted foot's frame is the world's, at the sole origin
-        estimates.append(estimator.update(sample.time, sample.position, sample.velocity, sample.effort,
-                                          ground.force, ground.moment))
-        bounds = effort_bounds(model.effort_limit, model.foot_joint_mask, ground.normal / model.weight,
-                               simulation.rollout.cop_margin)
-        engine.command(control_torque(simulation.upright, np.concatenate([sample.position, sample.velocity]),
-                                      np.zeros(model.nx), bounds))
-        sample = engine.step_period()
-    assert sample.fall is None and _detection_delay(estimates, push) <= DETECTION_DELAY
+    wrench of the last physics step) under the upright LQR: the targets hold, and more."""
+    model = robot('sagittal')
+    estimates, _ = engine_run(model, simulation.upright, Push(kind, size, height, FORWARD, start=0.5043), 1.5)
     final = estimates[-1]
+    assert _detection_delay(estimates, Push(kind, size, height, FORWARD, start=0.5043)) <= DETECTION_DELAY
     assert final.kind is kind
-    assert abs(final.size - size) < SIZE_TOLERANCE * size and abs(final.height - height) < HEIGHT_TOLERANCE
+    assert abs(final.size - size) < 0.002 * size and abs(final.height - height) < 0.002
 
 
-def test_quiet_robot_gives_no_push(simulation: Simulation, sagittal_model: RobotModel) -> None:
+def engine_run(model: ContactRobot, gains: np.ndarray, push: Push, horizon: float,
+               cop_margin: float = 0.95) -> tuple[list[PushEstimate], list[frozenset[str]]]:
+    """The engine under the fixed gains (u = clip(u_d − K x), per-foot clip) and a push held from its
+    start for its length; every sample estimated (default settings: the engine's readings).
+    Returns the estimates and the samples' phases."""
+    spec = model.spec
+    settings = {'model': str(spec.path), 'joints': model.joint_names, 'control_period': spec.control_period}
+    engine = SimulationEngine(model, SimulatorSettings(**settings, physics_dt=spec.physics_dt))
+    force, moment = PushWrench(push.force, push.height, push.direction).to_wrench()
+    engine.request(push.start, force, moment)
+    if math.isfinite(push.length):
+        engine.request(push.start + push.length, np.zeros(3), np.zeros(3))
+    estimator, estimates, phases = PushEstimator(model, EstimatorSettings(**settings)), [], []
+    efforts, levers = Statics(model).upright.efforts, model.foot_levers()
+    sample = engine.sample()
+    while sample.time < horizon - 1e-9:
+        phases.append(sample.phase)
+        readings = [np.concatenate([sample.reactions[c.name].force, sample.reactions[c.name].moment])
+                    for c in model.contacts]
+        estimates.append(estimator.update(sample.time, sample.position, sample.velocity, sample.effort, readings))
+        bounds = foot_bounds(model.effort_limit, levers, [sample.reactions[c.name].normal for c in model.contacts],
+                             cop_margin)
+        engine.command(control_torque(gains, np.concatenate([sample.position, sample.velocity]),
+                                      np.zeros(model.nx), bounds, desired_effort=efforts))
+        sample = engine.step_period()
+    assert sample.fall is None, sample.fall
+    return estimates, phases
+
+
+def test_quiet_robot_gives_no_push(simulation: Simulation) -> None:
     """Standing still: no push, zero force."""
-    estimates = estimate_all(sagittal_model, simulation.run([], 0.5))
+    estimates = estimate_all(simulation.run([], 0.5))
     assert all(e.kind is None and e.force == 0.0 and e.size == 0.0 for e in estimates)
 
 
-def _still(model: RobotModel, stamp: float) -> tuple:
-    """A standing-still sample: upright, zero torque, the ground carrying the weight."""
-    zero = np.zeros(model.nq)
-    return stamp, zero, zero, zero, np.array([0.0, 0.0, model.weight]), np.zeros(3)
+def _still(model: ContactRobot, stamp: float) -> tuple:
+    """A standing-still sample: upright, the upright efforts, the feet carrying the weight."""
+    upright = Statics(model).upright
+    zero = np.zeros(model.nu)
+    return stamp, zero, zero, upright.efforts, [upright.wrenches[c.name] for c in model.contacts]
 
 
-def test_bad_samples_are_rejected_and_ignored(sagittal_model: RobotModel) -> None:
+@pytest.mark.parametrize('name', ['sagittal', 'lateral'])
+def test_bad_samples_are_rejected_and_ignored(name: str) -> None:
     """Non-finite or wrongly sized input and stamps not after the previous one raise ConfigError
     and leave the estimator working."""
-    estimator = PushEstimator(sagittal_model, EstimatorSettings())
-    estimator.update(*_still(sagittal_model, 1.0))
-    stamp, q, v, tau, force, moment = _still(sagittal_model, 1.01)
+    model = robot(name)
+    estimator = PushEstimator(model, EstimatorSettings(joints=model.joint_names))
+    estimator.update(*_still(model, 1.0))
+    stamp, q, v, tau, feet = _still(model, 1.01)
     with pytest.raises(ConfigError, match='q'):
-        estimator.update(stamp, [math.nan, 0.0], v, tau, force, moment)
+        estimator.update(stamp, [math.nan, *q[1:]], v, tau, feet)
     with pytest.raises(ConfigError, match='effort'):
-        estimator.update(stamp, q, v, [0.0], force, moment)
-    with pytest.raises(ConfigError, match='foot force'):
-        estimator.update(stamp, q, v, tau, [0.0, math.inf, 480.0], moment)
-    with pytest.raises(ConfigError, match='foot moment'):
-        estimator.update(stamp, q, v, tau, force, [0.0, 0.0])
+        estimator.update(stamp, q, v, [0.0], feet)
+    with pytest.raises(ConfigError, match='foot wrenches is not finite'):
+        estimator.update(stamp, q, v, tau, [np.array([0.0, math.inf, 480.0, 0.0, 0.0, 0.0])] * len(feet))
+    with pytest.raises(ConfigError, match=f'foot wrenches has {6 * len(feet) - 1} values'):
+        estimator.update(stamp, q, v, tau, np.concatenate(feet)[:-1])
     with pytest.raises(ConfigError, match='not after'):
-        estimator.update(*_still(sagittal_model, 1.0 - EstimatorSettings().max_gap))
+        estimator.update(*_still(model, 1.0 - EstimatorSettings().max_gap))
     with pytest.raises(ConfigError, match='not after'):
-        estimator.update(*_still(sagittal_model, 1.0))
+        estimator.update(*_still(model, 1.0))
     with pytest.raises(ConfigError, match='stamp'):
-        estimator.update(*_still(sagittal_model, math.nan))
-    estimate = estimator.update(stamp, q, v, tau, force, moment)
+        estimator.update(*_still(model, math.nan))
+    estimate = estimator.update(stamp, q, v, tau, feet)
     assert estimate.stamp == stamp and estimate.kind is None and not estimator.restarted
+    assert estimate.force < 1e-6 and estimator.state.phase == model.all_contacts
 
 
-def test_gap_or_jump_back_restarts_the_observers(simulation: Simulation, sagittal_model: RobotModel) -> None:
+def test_gap_or_jump_back_restarts_the_observers(simulation: Simulation) -> None:
     """After a gap longer than max_gap, or a jump back in time by more (a clock reset), the
     observers restart instead of differencing across it, and forget the last push."""
     push = Push(PushKind.IMPULSE, 6.0, 1.1, FORWARD, start=0.3043)
     samples = simulation.run([push], 1.0)
     for jump in (samples[-1], replace(samples[-1], stamp=0.1)):  # 0.19 s later; back to 0.1 s
-        estimator = PushEstimator(sagittal_model, EstimatorSettings())
+        estimator = PushEstimator(robot('sagittal'), INSTANT)
         for s in samples[:80]:
-            last = estimator.update(s.stamp, s.q, s.v, s.effort, s.force, s.moment)
+            last = estimator.update(s.stamp, s.q, s.v, s.effort, wrenches(s))
         assert last.kind is PushKind.IMPULSE and not estimator.restarted
-        after = estimator.update(jump.stamp, jump.q, jump.v, jump.effort, jump.force, jump.moment)
+        after = estimator.update(jump.stamp, jump.q, jump.v, jump.effort, wrenches(jump))
         assert estimator.restarted and after.kind is None and after.force == 0.0
         s = samples[-1]
-        assert estimator.update(jump.stamp + PERIOD, s.q, s.v, s.effort, s.force, s.moment).kind is None
+        assert estimator.update(jump.stamp + PERIOD, s.q, s.v, s.effort, wrenches(s)).kind is None
         assert not estimator.restarted
 
 
@@ -342,3 +369,94 @@ def test_stamp_pairer() -> None:
     for stamp in (50, 60, 70):
         assert pairer.add(0, stamp, stamp) == (None, [])
     assert pairer.add(0, 80, 80) == (None, [(0, 50)])
+
+
+LATERAL_PUSHES = [  # kind, size, height (legs 0.5 m, torso 1.0 m, head), direction (±π/2: towards ∓y)
+    (PushKind.IMPULSE, 3.0, 0.5, -math.pi / 2), (PushKind.IMPULSE, 6.0, 1.0, math.pi / 2),
+    (PushKind.IMPULSE, 5.0, 'head', -math.pi / 2), (PushKind.CONSTANT, 15.0, 0.5, math.pi / 2),
+    (PushKind.CONSTANT, 12.0, 'head', -math.pi / 2),
+]
+
+
+@pytest.fixture(scope='module')
+def lateral_gains() -> np.ndarray:
+    """The lateral model's upright LQR (on the constraint manifold)."""
+    statics = Statics(robot('lateral'))
+    return manifold_lqr_gains(statics.dynamics, statics.upright, np.zeros(3), None)
+
+
+@pytest.mark.parametrize('kind, size, height, direction', LATERAL_PUSHES)
+def test_lateral_pushes_on_both_feet(lateral_gains: np.ndarray, kind: PushKind, size: float,
+                                     height: float | str, direction: float) -> None:
+    """The lateral model on the engine, both feet sensed: sideways pushes at the legs, torso and
+    head are detected within 20 ms, sized within 0.5 %, placed within 1 cm, with their ±π/2
+    direction (from the horizontal force vector)."""
+    model = robot('lateral')
+    height = model.head_height() if height == 'head' else height
+    duration = 1.0 if kind is PushKind.CONSTANT else math.inf
+    push = Push(kind, size, height, direction, start=0.3043, duration=duration)
+    estimates, phases = engine_run(model, lateral_gains, push, 1.0)
+    assert all(p == model.all_contacts for p in phases)
+    final = estimates[-1]
+    assert _detection_delay(estimates, push) <= DETECTION_DELAY
+    assert final.kind is kind
+    assert abs(final.size - size) < 0.005 * size and abs(final.height - height) < 0.01
+    assert abs(math.remainder(final.direction - direction, 2 * math.pi)) < 1e-6
+    assert all(e.kind is None for e in estimates if e.stamp < push.start)
+
+
+@pytest.mark.parametrize('kind, size', [(PushKind.IMPULSE, 8.0), (PushKind.CONSTANT, 20.0)])
+def test_lateral_push_that_lifts_a_foot(lateral_gains: np.ndarray, kind: PushKind, size: float) -> None:
+    """A head push that lifts the right foot (it rocks off and lands again and again, each landing
+    a rigid impact): the base is placed on the left foot meanwhile and the estimate stays right."""
+    model = robot('lateral')
+    duration = 2.0 if kind is PushKind.CONSTANT else math.inf
+    push = Push(kind, size, model.head_height(), -math.pi / 2, start=0.3043, duration=duration)
+    estimates, phases = engine_run(model, lateral_gains, push, 2.2 if kind is PushKind.CONSTANT else 1.5)
+    assert frozenset({'left_foot'}) in phases and phases[-1] == model.all_contacts
+    final = estimates[-1]
+    assert final.kind is kind and abs(final.size - size) < 0.005 * size
+    assert abs(final.height - model.head_height()) < 0.01
+    if kind is PushKind.CONSTANT:
+        during = [e for e in estimates if push.start + 0.2 <= e.stamp]
+        assert during and all(e.kind is PushKind.CONSTANT and abs(e.size - size) < 0.02 * size for e in during)
+    else:
+        assert all(e.kind is not PushKind.CONSTANT for e in estimates)
+
+
+def test_the_base_is_placed_on_a_loaded_foot() -> None:
+    """With the right foot unloaded the full configuration puts the left foot (the push contact)
+    on its upright anchor; with only the right foot loaded, the right foot; the velocity keeps that
+    foot still."""
+    model = robot('lateral')
+    estimator = PushEstimator(model, EstimatorSettings(joints=model.joint_names))
+    upright = Statics(model).upright
+    joints = np.zeros(model.nu)
+    joints[model.joint_names.index('left_ankle')] = 0.05
+    joints[model.joint_names.index('left_hip')] = -0.05
+    velocity = np.full(model.nu, 0.1)
+    left, right = (upright.wrenches[c.name] for c in model.contacts)
+    dynamics = ContactDynamics(model)
+    for stamp, feet, expected in ((1.0, [left, 0 * right], 'left_foot'), (1.2, [0 * left, right], 'right_foot')):
+        estimator.update(stamp, joints, velocity, upright.efforts, feet)
+        state = estimator.state
+        assert state.reference == expected and state.phase == frozenset({expected})
+        anchor = dynamics.standing_state().anchor(expected)
+        placement = dynamics.foot_placement(state.q, expected)
+        np.testing.assert_allclose(placement.homogeneous, anchor.homogeneous, atol=1e-10)
+        jacobian = dynamics.contact_jacobian(state.q, frozenset({expected}))
+        assert np.max(np.abs(jacobian @ state.v)) < 1e-10
+        np.testing.assert_allclose(state.q[model.q_index], joints)
+        np.testing.assert_allclose(state.v[model.v_index], velocity)
+
+
+def test_stamp_pairer_with_several_feet() -> None:
+    """Three streams (a joint state and two feet): a stamp completes only with every foot's wrench."""
+    pairer = StampPairer(streams=3)
+    assert pairer.add(0, 10, 's10') == (None, [])
+    assert pairer.add(2, 10, 'r10') == (None, [])
+    assert pairer.add(1, 10, 'l10') == (('s10', 'l10', 'r10'), [])
+    assert pairer.add(1, 20, 'l20') == (None, [])  # its right foot and joint state are lost
+    assert pairer.add(0, 30, 's30') == (None, [])
+    assert pairer.add(2, 30, 'r30') == (None, [])
+    assert pairer.add(1, 30, 'l30') == (('s30', 'l30', 'r30'), [(1, 20)])

@@ -196,7 +196,7 @@ def peer(tmp_path_factory: pytest.TempPathFactory, repo_root: Path,
     """Both nodes in their own processes (sim time) and the test's peer node."""
     logs_dir = tmp_path_factory.mktemp('logs')
     arguments = {
-        'push_estimator': [],
+        'push_estimator': ['wrench_window:=0.0'],  # the stream's wrenches are instantaneous readings
         'gain_scheduler': [f'joints:=[{",".join(JOINTS)}]', f'impulse_hold:={HOLD}',
                            f'rest_height:={REST_HEIGHT}',
                            f'impulse_table:={tables[PushKind.IMPULSE][0]}',
@@ -278,7 +278,7 @@ def test_stream_estimates_and_schedules(peer: Peer, stream: list[Sample], sagitt
     for sample in stream:
         answered = peer.step(sample, required=answered or sample.stamp >= OFFSET) or answered
 
-    offline = estimate_all(model, stream)
+    offline = estimate_all(stream)
     answered_offline = [e for e in offline if _ns(e.stamp) in peer.schedules]
     assert all(_ns(e.stamp) in peer.schedules for e in offline if e.stamp >= OFFSET)
     received = [peer.estimates[_ns(e.stamp)] for e in answered_offline]

@@ -1,16 +1,17 @@
-"""push_estimator: estimates the push from /joint_states and /foot/wrench (never the ground truth).
+"""push_estimator: estimates the push from /joint_states and every foot's wrench (never the ground truth).
 
-Each joint state is paired with the foot wrench of the same stamp; every pair gives one
-/push/estimate (stamp field = the joint state's stamp) and one /push/estimate/wrench.  Input that
-cannot be used is dropped and reported on /diagnostics once per episode: non-finite values, wrong
-sizes, missing, unknown or repeated joint names, a stamp not after the previous pair's (at most
-``max_gap`` before it), a joint state whose wrench never came or the reverse.  A jump of more than
-``max_gap`` (a silent publisher, a clock reset) restarts the observers (reported too).  The math
-is in core.estimation.
+Each joint state is matched with the wrench of every foot (``foot_wrench_topics``) of the same
+stamp; every complete set gives one /push/estimate (stamp field = the joint state's stamp) and one
+/push/estimate/wrench.  Input that cannot be used is dropped and reported on /diagnostics once per
+episode: non-finite values, wrong sizes, missing, unknown or repeated joint names, a stamp not
+after the previous set's (at most ``max_gap`` before it), a joint state whose wrenches never all
+came or a wrench whose joint state never came.  A jump of more than ``max_gap`` (a silent
+publisher, a clock reset) restarts the observers (reported too).  The math is in core.estimation.
 """
 
 from __future__ import annotations
 
+import functools
 import sys
 
 from geometry_msgs.msg import Vector3, WrenchStamped
@@ -22,11 +23,10 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from balance_ros.core.io import interfaces
 from balance_ros.core.errors import BalanceError
 from balance_ros.core.estimation.observer import EstimatorSettings, PushEstimator, StampPairer, joint_state_arrays
-from balance_ros.core.model.robot import load_model as load_fixed_base
 from balance_ros.nodes.common import RELIABLE, WARN, Diagnostics, load_model, read_settings, run
 
-STATE, WRENCH = 0, 1
-"""Sides of the stamp pairer."""
+STATE = 0
+"""Stream of the joint states in the stamp pairer; foot i's wrenches are stream i + 1."""
 
 
 def _vector(msg: Vector3) -> list[float]:
@@ -34,47 +34,42 @@ def _vector(msg: Vector3) -> list[float]:
 
 
 class PushEstimatorNode(Node):
-    """Pairs joint states with foot wrenches and publishes the push estimate."""
+    """Matches joint states with the feet's wrenches and publishes the push estimate."""
 
     def __init__(self) -> None:
         super().__init__("push_estimator")
         self.settings = read_settings(self, EstimatorSettings)
-        robot = load_model(self.settings)
-        model = load_fixed_base(robot.spec.urdf)
-        foot_topic = self.settings.foot_topics([c.name for c in robot.contacts])[0]
+        model = load_model(self.settings)
         self._joints = model.joint_names
+        self._feet = tuple(c.name for c in model.contacts)
         self._estimator = PushEstimator(model, self.settings)
-        self._pairer = StampPairer()
+        self._pairer = StampPairer(1 + len(self._feet))
         self._diagnostics = Diagnostics(self)
         self._estimate = self.create_publisher(Float64MultiArray, interfaces.PUSH_ESTIMATE, RELIABLE)
         self._wrench = self.create_publisher(WrenchStamped, interfaces.PUSH_ESTIMATE_WRENCH, RELIABLE)
-        self.create_subscription(JointState, interfaces.JOINT_STATES, self._on_joint_state, RELIABLE)
-        self.create_subscription(WrenchStamped, foot_topic, self._on_wrench, RELIABLE)
-
-    def _on_joint_state(self, msg: JointState) -> None:
-        self._add(STATE, msg)
-
-    def _on_wrench(self, msg: WrenchStamped) -> None:
-        self._add(WRENCH, msg)
+        self.create_subscription(JointState, interfaces.JOINT_STATES, functools.partial(self._add, STATE), RELIABLE)
+        for side, topic in enumerate(self.settings.foot_topics(self._feet), start=1):
+            self.create_subscription(WrenchStamped, topic, functools.partial(self._add, side), RELIABLE)
 
     def _add(self, side: int, msg: JointState | WrenchStamped) -> None:
-        pair, dropped = self._pairer.add(side, Time.from_msg(msg.header.stamp).nanoseconds, msg)
+        matched, dropped = self._pairer.add(side, Time.from_msg(msg.header.stamp).nanoseconds, msg)
         for lost, stamp in dropped:
-            what = "joint state without foot wrench" if lost == STATE else "foot wrench without joint state"
+            what = ("joint state without foot wrench" if lost == STATE
+                    else f"{self._feet[lost - 1]} wrench without joint state")
             self._diagnostics.problem("unpaired input", WARN, f"dropped a {what}", stamp_ns=stamp)
-        if pair is not None:
+        if matched is not None:
             if not dropped:
                 self._diagnostics.clear("unpaired input")
-            self._process(*pair)
+            self._process(matched[STATE], matched[STATE + 1:])
 
-    def _process(self, state: JointState, wrench: WrenchStamped) -> None:
+    def _process(self, state: JointState, wrenches: tuple[WrenchStamped, ...]) -> None:
         diagnostics = self._diagnostics
         stamp = Time.from_msg(state.header.stamp).nanoseconds * 1e-9
         try:
             q, v, effort = joint_state_arrays(state.name, state.position, state.velocity, state.effort,
                                               self._joints)
-            estimate = self._estimator.update(stamp, q, v, effort, _vector(wrench.wrench.force),
-                                              _vector(wrench.wrench.torque))
+            feet = [_vector(w.wrench.force) + _vector(w.wrench.torque) for w in wrenches]
+            estimate = self._estimator.update(stamp, q, v, effort, feet)
         except BalanceError as exc:
             diagnostics.problem("rejected input", WARN, f"sample dropped: {exc}", stamp=stamp)
             return

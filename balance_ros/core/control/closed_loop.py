@@ -19,7 +19,6 @@ from balance_ros.core.estimation.observer import EstimatorSettings, PushEstimato
 from balance_ros.core.optimization.evaluation import SETTLE_DRIFT, SETTLE_VELOCITY, SETTLE_WINDOW
 from balance_ros.core.control.gain_table import GainTable
 from balance_ros.core.model.contact_robot import ContactRobot
-from balance_ros.core.model.robot import load_model
 from balance_ros.core.io.recording import PushRequest, load_push_schedule
 from balance_ros.core.control.scheduling import GainScheduler, SchedulerSettings
 from balance_ros.core.dynamics.simulation import Simulation, SimulatorSettings
@@ -54,10 +53,9 @@ def run_closed_loop(
     estimator: EstimatorSettings | None = None, scheduler: SchedulerSettings | None = None,
 ) -> ClosedLoopRun:
     """Run the chain for ``duration`` seconds with push requests (stamps in ns of sim time)."""
-    model = load_model(robot.spec.urdf, robot.spec.push_frame)
     joints = robot.joint_names
     sim = Simulation(robot, SimulatorSettings(joints=joints))
-    push_estimator = PushEstimator(model, replace(estimator or EstimatorSettings(), joints=joints))
+    push_estimator = PushEstimator(robot, replace(estimator or EstimatorSettings(), joints=joints))
     gain_scheduler = GainScheduler(robot, replace(scheduler or SchedulerSettings(), joints=joints),
                                    impulse_table, constant_table)
     for request in requests:
@@ -67,9 +65,9 @@ def run_closed_loop(
     foot_ok = True
     sample = sim.sample()
     while sample.time < duration - 1e-9 and sample.fall is None:
-        ground = sample.reactions[robot.contacts[0].name]
-        estimate = push_estimator.update(sample.time, sample.position, sample.velocity, sample.effort,
-                                         ground.force, ground.moment)
+        wrenches = [np.concatenate([sample.reactions[c.name].force, sample.reactions[c.name].moment])
+                    for c in robot.contacts]
+        estimate = push_estimator.update(sample.time, sample.position, sample.velocity, sample.effort, wrenches)
         schedule = gain_scheduler.schedule(estimate)
         state = np.concatenate([sample.position, sample.velocity])
         normals = np.array([sample.reactions[c.name].normal for c in robot.contacts])

@@ -19,7 +19,7 @@ manifold (``pin.integrate``); physics is semi-implicit Euler.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import pinocchio as pin
@@ -62,13 +62,15 @@ class ContactState:
 @dataclass(frozen=True)
 class StepResult:
     """One physics step: the next state, the acceleration used, every foot's ground reaction
-    (zero off the ground; the wrench in the foot frame about the sole centre) and the contact
-    events of the step (``'lift_off:<foot>'``, ``'touchdown:<foot>'``)."""
+    (zero off the ground; the wrench in the foot frame about the sole centre), the contact
+    events of the step (``'lift_off:<foot>'``, ``'touchdown:<foot>'``) and, after a touchdown,
+    the impact impulse (6,: N·s, N·m·s; foot frame) of every foot of the new phase."""
 
     state: ContactState
     acceleration: np.ndarray
     reactions: dict[str, GroundReaction]
     events: tuple[str, ...]
+    impulses: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 def flat_on_ground(placement: pin.SE3) -> pin.SE3:
@@ -221,7 +223,7 @@ class ContactDynamics:
         phase, anchors = solved.phase, solved.anchors
         pin.forwardKinematics(self._model, self._data, q, v)
         pin.updateFramePlacements(self._model, self._data)
-        landed = []
+        landed, impulses = [], {}
         for contact in self.robot.contacts:
             if contact.name in phase:
                 continue
@@ -232,11 +234,11 @@ class ContactDynamics:
                 anchors = anchors + ((contact.name, flat_on_ground(pin.SE3(placement))),)
         if landed:
             phase = phase | frozenset(landed)
-            v, _ = self.impact(q, v, phase, anchors)
+            v, impulses = self.impact(q, v, phase, anchors)
             events += [f"touchdown:{name}" for name in landed]
         reactions = {c.name: GroundReaction(wrenches[c.name][:3], wrenches[c.name][3:]) if c.name in wrenches
                      else GroundReaction(np.zeros(3), np.zeros(3)) for c in self.robot.contacts}
-        return StepResult(ContactState(q, v, phase, anchors), a, reactions, tuple(events))
+        return StepResult(ContactState(q, v, phase, anchors), a, reactions, tuple(events), impulses)
 
     # --- checks -------------------------------------------------------------------------------
     def constraint_residual(self, state: ContactState) -> float:

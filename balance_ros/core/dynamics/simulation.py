@@ -136,8 +136,11 @@ class Sample:
     ``position``, ``velocity``, ``effort`` (nu,) are the controlled joints' (rad or m, rad/s or
     m/s, N·m or N); ``effort`` is the actuator effort applied in the last physics step (the
     passive springs' forces are not in it).  ``reactions`` maps every foot, in the model file's
-    contact order, to its ground reaction at the last physics step of the period (what its F/T
-    sensor last read: foot frame, about the sole centre; zero off the ground); ``phase`` the feet
+    contact order, to what its F/T sensor reads (foot frame, about the sole centre; zero off the
+    ground): its ground reaction at the last physics step of the period, plus the impact impulses
+    of the period's touchdowns averaged over the period (a foot that keeps landing is carried by
+    its impacts, which a real sensor reads; without touchdowns, as always for a bolted foot, the
+    reading is the last step's reaction alone); ``phase`` the feet
     on the ground; ``events`` the contact events (time, ``'lift_off:<foot>'`` or
     ``'touchdown:<foot>'``) of the period that ends here; ``push_force``/``push_moment`` the push
     in force from ``time`` on (ground truth, moment about the sole origin).
@@ -276,14 +279,17 @@ class Simulation:
         """One physics step under the held command and the push in force."""
         if self.at_period_boundary:
             self._events = []
+            self._impulses = {c.name: np.zeros(6) for c in self.robot.contacts}
         if self._fall is None:
             push = self._push
             result = self._dynamics.step(self._state, self._command, push.force, push.point, self._dt)
             self._applied = self._command
             self._fall = self._fall_reason(result.state)
             if self._fall is None or self._finite(result.state):
+                for name, impulse in result.impulses.items():
+                    self._impulses[name] += impulse
                 if (self._steps + 1) % self._substeps == 0:
-                    self._reactions = result.reactions
+                    self._reactions = self._readings(result.reactions)
                 self._state = result.state
                 when = self.time + self._dt
                 self._events += [(when, event) for event in result.events]
@@ -307,6 +313,14 @@ class Simulation:
         return Sample(self.time, state.q[robot.q_index].copy(), state.v[robot.v_index].copy(), self._applied.copy(),
                       dict(self._reactions), state.phase, tuple(self._events), self._push.force,
                       self._push.moment, self._fall)
+
+    def _readings(self, reactions: dict[str, GroundReaction]) -> dict[str, GroundReaction]:
+        """The feet's sensor readings at a period's end: the last step's reactions and the period's
+        impact impulses over the period."""
+        period = self.settings.control_period
+        return {name: GroundReaction(r.force + self._impulses[name][:3] / period,
+                                     r.moment + self._impulses[name][3:] / period)
+                if np.any(self._impulses[name]) else r for name, r in reactions.items()}
 
     def _apply(self, stamp: float, push: _Push) -> None:
         self._push = push

@@ -230,6 +230,14 @@ class ContactRobot:
                 return PushPoint(segment.joint_id, self._body_name(segment.joint_id), local, float(height))
         raise ModelError(f"{self.spec.path}: no body of the push chain reaches height {height:.4f} m")
 
+    def push_segments(self) -> tuple[tuple[int, float, float], ...]:
+        """The bodies of the push chain with the upright heights they cover, bottom first:
+        (joint id, lowest height, highest height) of every piece that rises (m)."""
+        data = self.pin_model.createData()
+        pin.forwardKinematics(self.pin_model, data, self.q_neutral)
+        return tuple((s.joint_id, float(s.low[2]), float(s.high[2])) for s in self._push_chain(data)
+                     if s.high[2] - s.low[2] > 1e-9)
+
     def line_miss(self, point: PushPoint, force_world: np.ndarray) -> float:
         """Distance (m) of a body point at upright from the line of action of a push at its height:
         the line through ``sole_origin + (0, 0, height)`` along the horizontal force (3,)."""
