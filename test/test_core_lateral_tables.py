@@ -1,0 +1,69 @@
+"""The shipped gain tables of every model (generic path), and what the lateral tables must do:
+be mirror images left to right, and beat the upright LQR where it fails."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+from factory import CASES, REPO, ModelCase, robot
+from balance_ros.core.control.contact_loop import judge_contact_run, run_contact_loop
+from balance_ros.core.control.gain_table import load_table
+from balance_ros.core.model.mirror import mirror_matrix
+from balance_ros.core.model.push import Push, PushKind, force_profile
+from balance_ros.core.optimization.constrained_lqr import lqr_gains
+from balance_ros.core.optimization.statics import Statics
+
+
+@pytest.fixture(params=[(c, k) for c in CASES for k in PushKind], ids=[f"{c.name}-{k.value}" for c in CASES for k in PushKind])
+def shipped(request: pytest.FixtureRequest):
+    case, kind = request.param
+    return case, kind, load_table(REPO / 'gain_tables' / f'{case.name}_{kind.value}.json', robot(case.name))
+
+
+def test_shipped_tables_fit_their_model(shipped) -> None:
+    """Each table is made for its model (URDF and joint order checked on load), K is nu × nx in the
+    model's effort and state order, and a lookup inside the grid recovers by the paper's criterion."""
+    case, kind, table = shipped
+    r = robot(case.name)
+    assert table.efforts == r.joint_names and table.states == r.state_names
+    assert table.gains.shape[-2:] == (r.nu, r.nx)
+    found = table.lookup(float(table.sizes[1]), r.head_height(), case.push_direction)
+    assert found.gains.shape == (r.nu, r.nx) and found.u_desired.shape == (r.nu,)
+    assert found.recovered_paper and not found.clamped
+
+
+def _lateral(kind: PushKind):
+    return load_table(REPO / 'gain_tables' / f'lateral_{kind.value}.json', robot('lateral'))
+
+
+@pytest.mark.parametrize('kind', list(PushKind))
+def test_lateral_rows_are_mirror_images(kind: PushKind) -> None:
+    """A push to the left gets the mirror image of the gains for the same push to the right."""
+    r = robot('lateral')
+    table = _lateral(kind)
+    p = mirror_matrix(r)
+    px = scipy.linalg.block_diag(p, p)
+    left, right = (int(np.argmin(np.abs(table.directions - d))) for d in (-np.pi / 2, np.pi / 2))
+    np.testing.assert_allclose(table.gains[:, :, left], p @ table.gains[:, :, right] @ px.T, atol=1e-12)
+    np.testing.assert_allclose(table.desired[:, :, left], table.desired[:, :, right] @ px.T, atol=1e-12)
+
+
+def test_lateral_scheduled_beats_the_upright_lqr_where_it_fails() -> None:
+    """Under a 6 N·s head impulse to the left the upright LQR tips the right foot (its centre of
+    pressure leaves the sole: the physical criterion fails); the scheduled gains keep both feet
+    flat and recover."""
+    r = robot('lateral')
+    statics = Statics(r)
+    push = Push(PushKind.IMPULSE, 6.0, r.head_height(), -np.pi / 2)
+    profile = force_profile([push], r.spec.control_period, 4000)
+    point = r.push_point(push.height)
+    upright = lqr_gains(statics.dynamics, statics.upright, np.zeros(3), None)
+    found = _lateral(PushKind.IMPULSE).lookup(push.size, push.height, push.direction)
+    verdicts = {}
+    for name, (k, x_d, u_d) in {"lqr": (upright, np.zeros(r.nx), statics.upright.efforts),
+                                "scheduled": (found.gains, found.desired, found.u_desired)}.items():
+        run = run_contact_loop(statics.dynamics, k, x_d, u_d, profile, point, statics.upright.state, 0.95)
+        verdicts[name] = judge_contact_run(r, run)
+    assert not verdicts["lqr"].physical
+    assert verdicts["scheduled"].physical, verdicts["scheduled"].reason
