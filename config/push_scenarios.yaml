@@ -6,12 +6,13 @@
 #
 # A push: kind impulse (size in N·s, lasting 0.1 s) or constant (size in N, lasting `duration` s);
 # height in m above the sole, or `head` (the push frame's upright height, 1.4918 m); direction in
-# rad (0 forward +x, clockwise seen from above positive) or forward/backward; start in s.
+# rad (0 forward +x, clockwise seen from above positive) or forward/backward/left/right; start in s.
 # Pushes must not overlap; one starting exactly when the previous ends replaces it at once.
 # `recovery`: seconds after the last push ends before the scenario ends.
-model:
-  urdf: ../urdf/sagittal.urdf     # relative to this file
-  push_frame: head
+# One scenario file per model (this one: the sagittal model; config/push_scenarios_lateral.yaml);
+# `demo` names the scenario `make demo` replays for the model.
+model: models/sagittal.yaml       # the model file, relative to this file
+demo: mixed_sequence
 
 scenarios:
   impulse_series:

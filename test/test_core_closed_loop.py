@@ -3,16 +3,22 @@ push far beyond the tables is not (so the check can fail)."""
 
 from __future__ import annotations
 
+import math
+
 from pathlib import Path
+
+import numpy as np
 
 import pytest
 
 from balance_ros.core.control.closed_loop import replay_bag, run_closed_loop
+from balance_ros.core.control.lqr_tables import upright_lqr_tables
 from balance_ros.core.control.gain_table import GainTable, load_table
 from balance_ros.core.io.interfaces import PushWrench
 from factory import robot
 from balance_ros.core.model.robot import RobotModel
 from balance_ros.core.io.recording import PushRequest
+from balance_ros.core.model.push import PushKind
 
 
 @pytest.fixture(scope="module")
@@ -27,10 +33,11 @@ def test_shipped_bags_are_recovered(repo_root: Path, sagittal_model: RobotModel,
     """No fall, at rest at the end, and the push the estimator saw follows the true one."""
     run = replay_bag(robot('sagittal'), *tables, repo_root / "bags" / bag, tail=4.0)
     assert run.fall is None and run.recovered
-    active = abs(run.push_force) > 5.0
+    size = np.linalg.norm(run.push_force, axis=1)
+    active = size > 5.0
     assert active.any()
     # the estimate lags by at most a period or two, so compare where the push has lasted a while
-    steady = active & (abs(run.push_force - run.estimated_force) < 0.05 * abs(run.push_force) + 1.0)
+    steady = active & (np.linalg.norm(run.push_force - run.estimated_force, axis=1) < 0.05 * size + 1.0)
     assert steady.sum() > 0.7 * active.sum()
 
 
@@ -39,3 +46,40 @@ def test_a_push_beyond_the_tables_topples_the_robot(sagittal_model: RobotModel, 
     requests = (PushRequest.of(int(1e9), PushWrench(80.0, sagittal_model.head_height(), 0.0)),)
     run = run_closed_loop(robot('sagittal'), *tables, requests, 5.0)
     assert run.fall is not None and not run.recovered
+
+
+@pytest.fixture(scope="module")
+def lateral_tables() -> tuple[GainTable, GainTable]:
+    """The lateral model's upright-LQR tables (built in memory: the optimised ones come later)."""
+    tables = upright_lqr_tables(robot("lateral"))
+    return tables[PushKind.IMPULSE], tables[PushKind.CONSTANT]
+
+
+def test_lateral_chain_recovers_within_the_lqr_limits(lateral_tables: tuple) -> None:
+    """The lateral model's chain (two feet sensed, 7 efforts, u_d = the knees' upright force) recovers
+    from a sideways head impulse and a sideways constant push at the leg, tracking them."""
+    lateral = robot("lateral")
+    head = lateral.head_height()
+    requests = (PushRequest.of(int(0.3e9), PushWrench(50.0, head, -math.pi / 2)),
+                PushRequest.of(int(0.4e9), PushWrench(0.0, 0.0, 0.0)),
+                PushRequest.of(int(1.0e9), PushWrench(15.0, 0.5, math.pi / 2)),
+                PushRequest.of(int(2.0e9), PushWrench(0.0, 0.0, 0.0)))
+    run = run_closed_loop(lateral, *lateral_tables, requests, 3.5)
+    assert run.fall is None and run.recovered
+    assert run.torques.shape == (len(run.time), lateral.nu)
+    knee = lateral.joint_names.index("left_knee")
+    assert run.torques[0, knee] == pytest.approx(192.4, abs=0.1)
+    size = np.linalg.norm(run.push_force, axis=1)
+    active = size > 5.0
+    steady = active & (np.linalg.norm(run.push_force - run.estimated_force, axis=1) < 0.05 * size + 1.0)
+    assert active.sum() > 1000 and steady.sum() > 0.9 * active.sum()
+    assert abs(run.push_force[:, 0]).max() < 1e-12 and abs(run.push_force[:, 1]).max() == pytest.approx(50.0)
+
+
+def test_lateral_push_beyond_the_lqr_topples_the_robot(lateral_tables: tuple) -> None:
+    """40 N held at the head is far beyond the upright LQR's reach: the far foot lifts and the run reports the fall."""
+    lateral = robot("lateral")
+    requests = (PushRequest.of(int(0.3e9), PushWrench(40.0, lateral.head_height(), math.pi / 2)),)
+    run = run_closed_loop(lateral, *lateral_tables, requests, 3.0)
+    assert run.fall is not None and not run.recovered and not run.foot_ok
+    assert any(event.startswith("lift_off:left_foot") for _, event in run.events)

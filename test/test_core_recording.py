@@ -27,6 +27,7 @@ from balance_ros.core.io.recording import (
     RecorderSettings,
     load_push_schedule,
     load_scenarios,
+    scenario_header,
     message_class,
     ns_to_stamp,
     offered_qos,
@@ -39,6 +40,7 @@ from balance_ros.tools import make_bags
 
 REPO = Path(__file__).resolve().parents[1]
 SCENARIOS = REPO / "config" / "push_scenarios.yaml"
+LATERAL_SCENARIOS = REPO / "config" / "push_scenarios_lateral.yaml"
 WRENCH = SUITE_TOPICS[PUSH_REQUEST]
 HEAD = 1.4918
 TS = get_typestore(Stores.ROS2_JAZZY)
@@ -46,13 +48,13 @@ TS = get_typestore(Stores.ROS2_JAZZY)
 
 @pytest.fixture(scope="module")
 def shipped() -> dict[str, object]:
-    """The shipped scenarios by name."""
-    return {s.name: s for s in load_scenarios(SCENARIOS)}
+    """The shipped scenarios of every model by name."""
+    return {s.name: s for path in (SCENARIOS, LATERAL_SCENARIOS) for s in load_scenarios(path)}
 
 
-def write_config(tmp_path: Path, scenarios: object) -> Path:
+def write_config(tmp_path: Path, scenarios: object, model: str = "sagittal") -> Path:
     path = tmp_path / "scenarios.yaml"
-    path.write_text(yaml.safe_dump({"model": {"urdf": str(REPO / "urdf" / "sagittal.urdf")},
+    path.write_text(yaml.safe_dump({"model": str(REPO / "config" / "models" / f"{model}.yaml"),
                                     "scenarios": scenarios}))
     return path
 
@@ -120,8 +122,8 @@ def test_message_class_resolves_types_without_rclpy() -> None:
 
 
 def test_shipped_scenarios_follow_the_paper(shipped: dict) -> None:
-    assert list(shipped) == ["impulse_series", "constant_series", "mixed_sequence"]
-    impulses, constants, mixed = shipped.values()
+    assert list(shipped) == ["impulse_series", "constant_series", "mixed_sequence", "lateral_mixed_sequence"]
+    impulses, constants, mixed, _ = shipped.values()
     assert [p.size for p in impulses.pushes] == [2.5, 5.0, 8.0, 10.0, 11.0]  # Fig. 3
     # Fig. 4 is 10-40 N; the node suite recovers head constant pushes up to ~22 N (README)
     assert [p.size for p in constants.pushes] == [6.0, 10.0, 15.0, 20.0]
@@ -137,6 +139,16 @@ def test_shipped_scenarios_follow_the_paper(shipped: dict) -> None:
     assert {p.kind for p in mixed.pushes} == set(PushKind)
     assert {round(p.height, 4) for p in mixed.pushes} == {0.5, 1.1, HEAD}
     assert {p.direction for p in mixed.pushes} == {0.0, math.pi}
+
+
+def test_lateral_sequence_is_sideways_and_within_the_upright_lqr(shipped: dict) -> None:
+    """Left and right impulses and constant pushes at the legs, torso and head, within what the
+    upright LQR recovers by the paper's criterion (impulses <= 6 N*s, constant <= 20 N)."""
+    lateral = shipped["lateral_mixed_sequence"]
+    assert {p.kind for p in lateral.pushes} == set(PushKind)
+    assert {p.direction for p in lateral.pushes} == {-math.pi / 2, math.pi / 2}
+    assert {round(p.height, 4) for p in lateral.pushes} == {0.5, 1.0, 1.314}
+    assert all(p.size <= (6.0 if p.kind is PushKind.IMPULSE else 20.0) for p in lateral.pushes)
 
 
 def test_mixed_sequence_stays_inside_what_the_tables_recover(shipped: dict) -> None:
@@ -175,7 +187,8 @@ def test_no_end_request_when_there_is_no_recovery(tmp_path: Path) -> None:
     ({"pushes": [impulse(size=-1.0)], "recovery": 1.0}, "pushes[0].size", "must be > 0"),
     ({"pushes": [impulse(size="big")], "recovery": 1.0}, "pushes[0].size", "finite number"),
     ({"pushes": [impulse(height="neck")], "recovery": 1.0}, "pushes[0].height", "or 'head'"),
-    ({"pushes": [impulse(direction="left")], "recovery": 1.0}, "pushes[0].direction", "'forward', 'backward'"),
+    ({"pushes": [impulse(direction="up")], "recovery": 1.0}, "pushes[0].direction",
+     "'forward', 'backward', 'left', 'right'"),
     ({"pushes": [impulse(start=-0.5)], "recovery": 1.0}, "pushes[0].start", ">= 0"),
     ({"pushes": [impulse(duration=1.0)], "recovery": 1.0}, "pushes[0].duration", "give no duration"),
     ({"pushes": [impulse(kind="constant")], "recovery": 1.0}, "pushes[0].duration", "finite number"),
@@ -201,8 +214,15 @@ def test_scenario_file_errors(tmp_path: Path) -> None:
     bad.write_text("model: [unclosed")
     with pytest.raises(ConfigError, match=f"{bad}: not valid YAML"):
         load_scenarios(bad)
-    bad.write_text(yaml.safe_dump({"model": {"urdf": "nope.urdf"}, "scenarios": {"s": {}}}))
+    bad.write_text(yaml.safe_dump({"model": "nope.yaml", "scenarios": {"s": {}}}))
     with pytest.raises(ConfigError, match=f"{bad}: model: "):
+        load_scenarios(bad)
+    bad.write_text(yaml.safe_dump({"model": {"urdf": "../urdf/sagittal.urdf"}, "scenarios": {"s": {}}}))
+    with pytest.raises(ConfigError, match=f"{bad}: model must name a model file"):
+        load_scenarios(bad)
+    with pytest.raises(ConfigError, match="demo: 'other' is not one of its scenarios"):
+        doc = yaml.safe_load(write_config(tmp_path, {"s": {"pushes": [impulse()], "recovery": 1.0}}).read_text())
+        bad.write_text(yaml.safe_dump({**doc, "demo": "other"}))
         load_scenarios(bad)
     with pytest.raises(ConfigError, match="plain directory name"):
         load_scenarios(write_config(tmp_path, {"../escape": {"pushes": [impulse()], "recovery": 1.0}}))
@@ -231,8 +251,23 @@ def test_scenario_bag_round_trip_with_rosbags(tmp_path: Path, shipped: dict) -> 
     assert load_push_schedule(bag) == requests
 
 
+def test_lateral_scenarios_push_sideways_at_the_lateral_head(tmp_path: Path) -> None:
+    """Directions left (+y) and right (−y); 'head' is the lateral model's head (1.314 m)."""
+    path = write_config(tmp_path, {"s": {"pushes": [impulse(direction="left"), impulse(direction="right", start=2.0)],
+                                         "recovery": 0.0}}, model="lateral")
+    (scenario,) = load_scenarios(path)
+    first, _, second, _ = scenario.requests()
+    assert first.force == pytest.approx((0.0, 5.0 / IMPULSE_DURATION, 0.0))  # 5 N*s over 0.1 s, towards +y
+    assert second.force[1] < 0.0 and abs(second.force[0]) < 1e-12
+    assert PushWrench.from_wrench(np.array(first.force), np.array(first.torque)).height == pytest.approx(1.314)
+    assert scenario_header(LATERAL_SCENARIOS) == (REPO / "config" / "models" / "lateral.yaml",
+                                                  "lateral_mixed_sequence")
+    assert scenario_header(SCENARIOS)[1] == "mixed_sequence"
+
+
 def test_shipped_bags_are_up_to_date(shipped: dict, tmp_path: Path) -> None:
-    assert make_bags.main(["--config", str(SCENARIOS), "--output-dir", str(tmp_path)]) == 0
+    assert make_bags.main(["--config", str(SCENARIOS), "--config", str(LATERAL_SCENARIOS),
+                           "--output-dir", str(tmp_path)]) == 0
     assert sorted(p.name for p in (REPO / "bags").iterdir()) == sorted(shipped)
     for name, scenario in shipped.items():
         assert load_push_schedule(REPO / "bags" / name) == scenario.requests(), name

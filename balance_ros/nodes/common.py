@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import sys
+import time
 import typing
 from collections.abc import Callable, Iterable
 from pathlib import Path
@@ -143,11 +144,11 @@ class Diagnostics:
             self._node.get_logger().info(f"{key}: {message}")
         self._publish([(level, f"{key}: {message}", {"event": "start", **values})])
 
-    def clear(self, key: str, message: str = "recovered") -> None:
+    def clear(self, key: str, message: str = "recovered", **values: Any) -> None:
         """End a problem's episode (published once)."""
         if self._active.pop(key, None) is not None:
             self._node.get_logger().info(f"{key}: {message}")
-            self._publish([(OK, f"{key}: {message}", {"event": "end"})])
+            self._publish([(OK, f"{key}: {message}", {"event": "end", **values})])
 
     def is_active(self, key: str) -> bool:
         """Whether a problem is in an open episode."""
@@ -170,6 +171,20 @@ class Diagnostics:
         self._publisher.publish(array)
 
 
+SHUTDOWN_GRACE = 1.0
+"""Wall seconds a failed take waits for a shutdown in progress before it counts as an error."""
+
+
+def _shuts_down(seconds: float) -> bool:
+    """Whether the default context shuts down within ``seconds`` (polled)."""
+    deadline = time.monotonic() + seconds
+    while rclpy.ok():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.01)
+    return True
+
+
 def run(make_node: Callable[[], Node], argv: list[str] | None = None) -> int:
     """Standard node main: init, build, spin until SIGINT/SIGTERM (rclpy's handlers), clean shutdown.
 
@@ -186,9 +201,10 @@ def run(make_node: Callable[[], Node], argv: list[str] | None = None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RuntimeError:
-        # rclpy can fail to take a message whose context a SIGINT/SIGTERM just shut down;
-        # that is the end of a clean shutdown, anything else is a real error
-        if rclpy.ok():
+        # rclpy can fail to take a message whose context a SIGINT/SIGTERM is shutting down (the
+        # signal's handler may not have finished when the take fails): that is the end of a clean
+        # shutdown, anything else is a real error
+        if not _shuts_down(SHUTDOWN_GRACE):
             raise
     finally:
         if node is not None:

@@ -181,7 +181,7 @@ class SimulatorNode(Node):
             now = self._engine.time
         self._drain_reports()  # contact events of before the reset, then end their episodes
         for contact in self._contacts:
-            self._diagnostics.clear(_lifted(contact.name), "reset to rest")
+            self._diagnostics.clear(_lifted(contact.name), "reset to rest", foot=contact.name, time=now)
         self._sync_fall()
         response.success = True
         response.message = f"reset to rest at t = {now:.3f} s"
@@ -310,7 +310,7 @@ class SimulatorNode(Node):
         if kind == "lift_off":
             return lambda: self._diagnostics.problem(key, OK, f"off the ground from t = {when:.3f} s",
                                                      foot=foot, time=when)
-        return lambda: self._diagnostics.clear(key, f"touched down at t = {when:.3f} s")
+        return lambda: self._diagnostics.clear(key, f"touched down at t = {when:.3f} s", foot=foot, time=when)
 
     def _late_report(self, late: bool) -> Callable[[], None]:
         if late:

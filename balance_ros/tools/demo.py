@@ -2,8 +2,12 @@
 
 Starts every node as its own process on a private ROS domain with localhost discovery,
 records the run, replays a push bag in lockstep, stops everything cleanly, and prints a
-summary (recovered or fell, peaks, estimator error against the ground truth, loop latency)
-plus a plot of angles, torques and estimated vs true push.  Exits non-zero if anything failed.
+summary (recovered or fell, peaks, estimator error against the ground truth, feet that left the
+ground, loop latency) plus a plot of the push chain's joints (the sagittal ankle and hip; the
+lateral left leg and torso, like the paper's Figs. 7 and 8), the efforts and estimated vs true
+push.  ``--model`` picks the model (config/models/<model>.yaml, its parameter file
+config/<model>.yaml and, by default, the demo scenario of its scenario file); ``--lqr`` runs the
+suite on the upright LQR as its only table.  Exits non-zero if anything failed.
 """
 
 from __future__ import annotations
@@ -20,13 +24,55 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from balance_ros.core.control.lqr_tables import upright_lqr_tables
+from balance_ros.core.errors import BalanceError, ConfigError
 from balance_ros.core.io import interfaces
-from balance_ros.core.errors import BalanceError
-from balance_ros.core.model.robot import load_model
+from balance_ros.core.io.recording import scenario_header
 from balance_ros.core.io.run_analysis import RunRecord, RunSummary, read_run, summarize
+from balance_ros.core.model.contact_robot import ContactRobot, load_robot
+from balance_ros.core.model.push import PushKind
+from balance_ros.core.parameters import table_path
+from balance_ros.tools.make_bags import SCENARIO_FILES
 
 REPO = Path(__file__).resolve().parents[2]
 SCHEDULING_NODES = ("push_estimator", "gain_scheduler")
+DEFAULT_MODEL = "sagittal"
+OPTIMIZE_COMMAND = "balance-optimize config/optimize_{model}.yaml"
+
+
+def model_file(model: str) -> Path:
+    """A model's model file."""
+    return REPO / "config" / "models" / f"{model}.yaml"
+
+
+def demo_bag(model: str) -> Path:
+    """The bag of the demo scenario of a model's scenario file."""
+    for path in sorted(REPO.glob(SCENARIO_FILES)):
+        model_path, demo = scenario_header(path)
+        if model_path == model_file(model).resolve() and demo:
+            return REPO / "bags" / demo
+    raise ConfigError(f"no scenario file {SCENARIO_FILES} of model {model!r} names a demo scenario")
+
+
+def lqr_tables(robot: ContactRobot, directory: Path) -> dict[PushKind, Path]:
+    """Write the upright-LQR tables of a robot (core.control.lqr_tables) and return their paths."""
+    directory.mkdir(parents=True, exist_ok=True)
+    paths = {}
+    for kind, table in upright_lqr_tables(robot).items():
+        paths[kind] = directory / f"{robot.name}_{kind.value}_upright_lqr.json"
+        table.save(paths[kind])
+    return paths
+
+
+def shipped_tables(robot: ContactRobot) -> dict[PushKind, Path]:
+    """A model's optimised tables; ConfigError naming a missing one and the command that makes it."""
+    paths = {kind: REPO / table_path(robot.name, kind) for kind in PushKind}
+    for path in paths.values():
+        if not path.is_file():
+            raise ConfigError(f"gain table {path.relative_to(REPO)} is missing: make it with "
+                              f"`{OPTIMIZE_COMMAND.format(model=robot.name)}`, or run the demo with --lqr "
+                              "(the upright LQR as the only table)")
+    return paths
 
 
 @dataclass
@@ -35,18 +81,19 @@ class Suite:
 
     env: dict[str, str]
     log_dir: Path
+    params_file: Path
     common: dict[str, object] = field(default_factory=dict)
     processes: dict[str, subprocess.Popen] = field(default_factory=dict)
 
     def start(self, name: str, **overrides: object) -> subprocess.Popen:
-        """Start ``balance_ros.nodes.<name>`` with config/sagittal.yaml plus the run's common
+        """Start ``balance_ros.nodes.<name>`` with the model's parameter file plus the run's common
         and per-node overrides.
 
         Overrides go in a second parameter file under the node's own name: node-specific
         entries of the first file would otherwise win over ``-p`` (which applies to all nodes).
         """
         args = [sys.executable, "-m", f"balance_ros.nodes.{name}", "--ros-args",
-                "--params-file", str(REPO / "config" / "sagittal.yaml")]
+                "--params-file", str(self.params_file)]
         overrides = {**self.common, **overrides}
         if overrides:
             path = self.log_dir / f"{name}.params.yaml"
@@ -104,25 +151,30 @@ def wait_for_subscribers(expected: dict[str, int], timeout: float, suite: Suite)
 
 def run_scenario(
     bag: Path, output: Path, tail: float, timeout: float,
-    common: dict[str, object] | None = None, scheduled: bool = True,
+    common: dict[str, object] | None = None, scheduled: bool = True, model: str = DEFAULT_MODEL,
+    tables: dict[PushKind, Path] | None = None,
 ) -> tuple[RunRecord, RunSummary, list[str]]:
-    """Run the suite on a push bag; returns the recorded run, its summary and problems.
+    """Run the suite of a model on a push bag; returns the recorded run, its summary and problems.
 
     ``common`` overrides parameters of every node (e.g. control_period); without
     ``scheduled`` the estimator and scheduler are left out and the controller keeps its
-    startup gains (to time the controller alone).
+    startup gains (to time the controller alone); ``tables`` replace the parameter file's.
     """
     output.mkdir(parents=True, exist_ok=True)
     os.environ.update(ROS_DOMAIN_ID=_private_domain(), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     env = dict(os.environ)
-    suite = Suite(env, output, dict(common or {}))
+    suite = Suite(env, output, REPO / "config" / f"{model}.yaml", dict(common or {}))
+    scheduler = {"impulse_table": str(tables[PushKind.IMPULSE]),
+                 "constant_table": str(tables[PushKind.CONSTANT])} if tables else {}
+    controller = {"startup_table": str(tables[PushKind.IMPULSE])} if tables else {}
     run_bag = output / "run_bag"
     problems: list[str] = []
     print(f"ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']} (localhost only); node logs in {output}/", file=sys.stderr)
     try:
         suite.start("recorder", output=str(run_bag), overwrite=True)
+        overrides = {"gain_scheduler": scheduler, "torque_controller": controller}
         for name in (*SCHEDULING_NODES, "torque_controller") if scheduled else ("torque_controller",):
-            suite.start(name)
+            suite.start(name, **overrides.get(name, {}))
         # the recorder subscribes everything; estimator and controller take the joint states
         expected = {interfaces.JOINT_STATES: 3 if scheduled else 2, interfaces.EFFORT_COMMANDS: 1}
         if scheduled:
@@ -141,20 +193,25 @@ def run_scenario(
         codes = suite.stop()
     problems += [f"node {n} stopped with status {c}" for n, c in codes.items()
                  if c not in (0, -signal.SIGINT) and f"node {n} exited" not in " ".join(problems)]
-    model = load_model(REPO / "urdf" / "sagittal.urdf")
-    run = read_run(run_bag, model.joint_names)
-    summary = summarize(run, model)
+    robot = load_robot(model_file(model))
+    run = read_run(run_bag, robot.joint_names)
+    summary = summarize(run, robot)
     if summary.fell:
         problems.append(f"the robot fell: {summary.fall_reason}")
     return run, summary, problems
 
 
-def print_summary(summary: RunSummary, bag: Path, plot: Path) -> None:
+def print_summary(summary: RunSummary, robot: ContactRobot, tables: str, bag: Path, plot: Path) -> None:
     """Human-readable run summary."""
-    print(f"\nrun: {summary.duration:.2f} s of sim time — "
+    units = {j: ("m", "N") if linear else ("rad", "N·m") for j, linear in zip(robot.joint_names, robot.prismatic)}
+    print(f"\nmodel {robot.name} ({len(robot.joint_names)} joints, feet {', '.join(c.name for c in robot.contacts)}), "
+          f"tables: {tables}")
+    print(f"run: {summary.duration:.2f} s of sim time — "
           f"{'FELL: ' + summary.fall_reason if summary.fell else 'recovered (stayed up)'}")
-    print("peak |angle| (rad): " + ", ".join(f"{j} {v:.3f}" for j, v in summary.peak_angles.items()))
-    print("peak |torque| (Nm): " + ", ".join(f"{j} {v:.1f}" for j, v in summary.peak_torques.items()))
+    print("peak |position|: " + ", ".join(f"{j} {v:.3f} {units[j][0]}" for j, v in summary.peak_angles.items()))
+    print("peak |effort|:   " + ", ".join(f"{j} {v:.1f} {units[j][1]}" for j, v in summary.peak_torques.items()))
+    lifted = ", ".join(f"{lift.foot} {lift.start:.3f}-{lift.end:.3f} s" for lift in summary.lift_offs)
+    print(f"feet off the ground: {len(summary.lift_offs)} lift-off(s){': ' + lifted if lifted else ' (every foot down throughout)'}")
     print("\npush estimates against the ground truth:")
     print(f"  {'t (s)':>7} {'kind':>9} {'true':>9} {'estimate':>9} {'error':>7} {'h true':>7} {'h est':>7} {'delay':>8}")
     for e in summary.episodes:
@@ -167,31 +224,43 @@ def print_summary(summary: RunSummary, bag: Path, plot: Path) -> None:
     print(f"\nrun bag: {bag}\nplot:    {plot}")
 
 
-def plot_run(run: RunRecord, path: Path) -> None:
-    """Angles, torques and estimated vs true push force over time."""
+def plot_run(run: RunRecord, robot: ContactRobot, path: Path) -> None:
+    """The push chain's joints (one panel each), every effort, and the estimated vs true push
+    along the axis of the largest true push."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(3, 1, figsize=(10, 9), sharex=True)
-    for k, joint in enumerate(run.joints):
-        axes[0].plot(run.state_time, run.positions[:, k], label=joint)
-        axes[1].plot(run.state_time, run.efforts[:, k], label=joint)
-    axes[0].set_ylabel("angle (rad)")
-    axes[1].set_ylabel("torque (Nm)")
-    axes[2].plot(run.push_time, run.push_force, "k", label="true push force (x)")
+    chain = robot.push_chain_joints()
+    linear = dict(zip(robot.joint_names, robot.prismatic))
+    groups = [(unit, [j for j in run.joints if linear[j] == is_linear])
+              for unit, is_linear in (("torque (N·m)", False), ("force (N)", True))]
+    groups = [(unit, joints) for unit, joints in groups if joints]
+    rows = len(chain) + len(groups) + 1
+    fig, axes = plt.subplots(rows, 1, figsize=(10, 2.2 * rows), sharex=True)
+    for ax, joint in zip(axes, chain):
+        ax.plot(run.state_time, run.positions[:, run.joints.index(joint)])
+        ax.set_ylabel(f"{joint}\n({'m' if linear[joint] else 'rad'})")
+    for ax, (unit, joints) in zip(axes[len(chain):], groups):
+        for joint in joints:
+            ax.plot(run.state_time, run.efforts[:, run.joints.index(joint)], label=joint)
+        ax.set_ylabel(unit)
+        ax.legend(loc="upper right", ncol=2, fontsize="small")
+    strongest = run.push_force[np.argmax(run.push_size)] if run.push_size.size else np.zeros(3)
+    axis = strongest / np.linalg.norm(strongest) if np.any(strongest) else np.array([1.0, 0.0, 0.0])
+    name = "x" if abs(axis[0]) >= abs(axis[1]) else "y"
+    axes[-1].plot(run.push_time, run.push_force @ axis, "k", label=f"true push force ({name})")
     if run.estimate.size:
-        signed = run.estimate_field("force") * np.cos(run.estimate_field("direction"))
-        axes[2].plot(run.estimate_time, signed, "r--", label="estimated push force (x)")
-    peak = max(float(np.max(np.abs(run.push_force), initial=0.0)), 10.0)
-    axes[2].set_ylim(-1.5 * peak, 1.5 * peak)  # estimates after a fall are off the chart
-    axes[2].set_ylabel("push force (N)")
-    axes[2].set_xlabel("sim time (s)")
+        axes[-1].plot(run.estimate_time, run.estimated_force() @ axis, "r--", label=f"estimated push force ({name})")
+    peak = max(float(np.max(run.push_size, initial=0.0)), 10.0)
+    axes[-1].set_ylim(-1.5 * peak, 1.5 * peak)  # estimates after a fall are off the chart
+    axes[-1].set_ylabel("push force (N)")
+    axes[-1].set_xlabel("sim time (s)")
+    axes[-1].legend(loc="upper right")
     for ax in axes:
         ax.grid(True, alpha=0.3)
-        ax.legend(loc="upper right")
-    axes[0].set_title("balance_ros run: joint angles, torques and the push")
+    axes[0].set_title(f"balance_ros run ({robot.name}): push chain joints, efforts and the push")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -200,17 +269,31 @@ def plot_run(run: RunRecord, path: Path) -> None:
 def main(argv: list[str] | None = None) -> int:
     """Command-line entry point."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--bag", type=Path, default=REPO / "bags" / "mixed_sequence",
-                        help="push bag to replay (default: bags/mixed_sequence, like the paper's Fig. 5)")
-    parser.add_argument("--output", type=Path, default=REPO / "out" / "demo", help="where the run bag, logs and plot go")
+    parser.add_argument("--model", default=DEFAULT_MODEL,
+                        help="model: config/models/<model>.yaml with its parameter file config/<model>.yaml "
+                             "(default %(default)s; also: lateral)")
+    parser.add_argument("--bag", type=Path, help="push bag to replay (default: the model's demo scenario, "
+                        "bags/mixed_sequence for the sagittal model, bags/lateral_mixed_sequence for the lateral)")
+    parser.add_argument("--lqr", action="store_true", help="run on the upright LQR as the only table (written to "
+                        "the output directory) instead of the model's optimised gain_tables/<model>_*.json")
+    parser.add_argument("--output", type=Path, help="where the run bag, logs and plot go (default: out/demo, "
+                        "out/demo_<model> for another model)")
     parser.add_argument("--tail", type=float, default=3.0, help="sim seconds to keep running after the last push")
-    parser.add_argument("--timeout", type=float, default=300.0, help="wall seconds before giving up")
+    parser.add_argument("--timeout", type=float, default=900.0, help="wall seconds before giving up")
     args = parser.parse_args(argv)
+    output = args.output or REPO / "out" / ("demo" if args.model == DEFAULT_MODEL else f"demo_{args.model}")
     try:
-        run, summary, problems = run_scenario(args.bag, args.output, args.tail, args.timeout)
-        plot = args.output / "run.png"
-        plot_run(run, plot)
-        print_summary(summary, args.output / "run_bag", plot)
+        robot = load_robot(model_file(args.model))
+        bag = args.bag or demo_bag(args.model)
+        if args.lqr:
+            tables, label = lqr_tables(robot, output / "tables"), "upright LQR only (--lqr), not optimised"
+        else:
+            tables = shipped_tables(robot)
+            label = ", ".join(str(p.relative_to(REPO)) for p in tables.values())
+        run, summary, problems = run_scenario(bag, output, args.tail, args.timeout, model=args.model, tables=tables)
+        plot = output / "run.png"
+        plot_run(run, robot, plot)
+        print_summary(summary, robot, label, output / "run_bag", plot)
     except BalanceError as exc:
         print(f"demo: {exc}", file=sys.stderr)
         return 2

@@ -1,15 +1,17 @@
 """The node suite's control chain without DDS: simulator → estimator → scheduler → controller.
 
 Each control period, exactly as in lockstep: the simulation publishes its sample, the
-estimator updates from the joint state and foot wrench, the scheduler picks gains and the
-desired state for the estimate, and the controller's law (foot-aware clip) gives the command
-held over the next period.  Deterministic and fast, it lets tests and tools replay push bags
-against gain tables in seconds; the DDS suite must behave the same.
+estimator updates from the joint state and every foot's wrench, the scheduler picks gains, the
+desired state and the desired efforts for the estimate, and the controller's law
+u = clip(u_d − K(x − x_d)) with the per-foot clip gives the command held over the next period.
+Generic over the model (any ContactRobot, with the parameters its generated parameter file
+gives).  Deterministic and fast, it lets tests and tools replay push bags against gain tables;
+the DDS suite must behave the same (test_suite.py checks it to 1e-6 for both shipped models).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +20,9 @@ from balance_ros.core.control.law import control_torque, foot_bounds
 from balance_ros.core.estimation.observer import EstimatorSettings, PushEstimator
 from balance_ros.core.optimization.evaluation import SETTLE_DRIFT, SETTLE_VELOCITY, SETTLE_WINDOW
 from balance_ros.core.control.gain_table import GainTable
-from balance_ros.core.model.contact_robot import ContactRobot
+from balance_ros.core.model.contact_robot import ContactRobot, Phase
+from balance_ros.core.model.push import direction_vector
+from balance_ros.core.parameters import node_settings
 from balance_ros.core.io.recording import PushRequest, load_push_schedule
 from balance_ros.core.control.scheduling import GainScheduler, SchedulerSettings
 from balance_ros.core.dynamics.simulation import Simulation, SimulatorSettings
@@ -26,7 +30,13 @@ from balance_ros.core.dynamics.simulation import Simulation, SimulatorSettings
 
 @dataclass(frozen=True)
 class ClosedLoopRun:
-    """Per-period traces of an offline run (model joint order)."""
+    """Per-period traces of an offline run (model joint order, ``n`` periods).
+
+    ``positions``, ``velocities``, ``torques`` (n × nu); ``push_force`` and ``estimated_force``
+    (n × 3, world) the true and the estimated push; ``phases`` the feet on the ground at each
+    period start; ``events`` the contact events (time, event); ``foot_ok`` whether every foot
+    stayed on the ground, in its friction cone, with its centre of pressure on its sole.
+    """
 
     time: np.ndarray
     positions: np.ndarray
@@ -34,6 +44,8 @@ class ClosedLoopRun:
     torques: np.ndarray
     push_force: np.ndarray
     estimated_force: np.ndarray
+    phases: tuple[Phase, ...]
+    events: tuple[tuple[float, str], ...]
     foot_ok: bool
     fall: str | None
 
@@ -52,38 +64,45 @@ def run_closed_loop(
     requests: tuple[PushRequest, ...], duration: float, cop_margin: float = 0.95,
     estimator: EstimatorSettings | None = None, scheduler: SchedulerSettings | None = None,
 ) -> ClosedLoopRun:
-    """Run the chain for ``duration`` seconds with push requests (stamps in ns of sim time)."""
-    joints = robot.joint_names
-    sim = Simulation(robot, SimulatorSettings(joints=joints))
-    push_estimator = PushEstimator(robot, replace(estimator or EstimatorSettings(), joints=joints))
-    gain_scheduler = GainScheduler(robot, replace(scheduler or SchedulerSettings(), joints=joints),
-                                   impulse_table, constant_table)
+    """Run the chain for ``duration`` seconds with push requests (stamps in ns of sim time).
+
+    Every node's settings are the model's (:func:`parameters.node_settings`, as the generated
+    parameter files give them); ``estimator`` and ``scheduler`` replace those two.
+    """
+    model_file = str(robot.spec.path)
+    sim = Simulation(robot, node_settings(SimulatorSettings, "simulator", robot, model_file))
+    push_estimator = PushEstimator(robot, estimator or node_settings(
+        EstimatorSettings, "push_estimator", robot, model_file))
+    gain_scheduler = GainScheduler(robot, scheduler or node_settings(
+        SchedulerSettings, "gain_scheduler", robot, model_file), impulse_table, constant_table)
     for request in requests:
         sim.request(request.stamp_ns * 1e-9, request.force, request.torque)
-    times, positions, velocities, torques, pushes, estimates = [], [], [], [], [], []
+    times, positions, velocities, torques, pushes, estimates, phases, events = [], [], [], [], [], [], [], []
     levers = robot.foot_levers()
     foot_ok = True
     sample = sim.sample()
     while sample.time < duration - 1e-9 and sample.fall is None:
-        wrenches = [np.concatenate([sample.reactions[c.name].force, sample.reactions[c.name].moment])
-                    for c in robot.contacts]
-        estimate = push_estimator.update(sample.time, sample.position, sample.velocity, sample.effort, wrenches)
+        readings = [sample.reactions[c.name] for c in robot.contacts]
+        estimate = push_estimator.update(sample.time, sample.position, sample.velocity, sample.effort,
+                                         [np.concatenate([r.force, r.moment]) for r in readings])
         schedule = gain_scheduler.schedule(estimate)
         state = np.concatenate([sample.position, sample.velocity])
-        normals = np.array([sample.reactions[c.name].normal for c in robot.contacts])
-        bounds = foot_bounds(robot.effort_limit, levers, normals, cop_margin)
+        bounds = foot_bounds(robot.effort_limit, levers, np.array([r.normal for r in readings]), cop_margin)
         tau = control_torque(schedule.gains, state, schedule.desired, bounds, desired_effort=schedule.efforts)
         times.append(sample.time)
         positions.append(sample.position)
         velocities.append(sample.velocity)
-        foot_ok &= all(bool(np.all(sample.reactions[c.name].foot_violations(c.limits) <= 0)) for c in robot.contacts)
+        phases.append(sample.phase)
+        events += sample.events
+        foot_ok &= sample.phase == robot.all_contacts and all(
+            bool(np.all(r.foot_violations(c.limits) <= 0)) for c, r in zip(robot.contacts, readings))
         torques.append(tau)
-        pushes.append(sample.push_force[0])
-        estimates.append(estimate.force * np.cos(estimate.direction))
+        pushes.append(sample.push_force)
+        estimates.append(estimate.force * direction_vector(estimate.direction))
         sim.command(tau)
         sample = sim.step_period()
     return ClosedLoopRun(np.array(times), np.array(positions), np.array(velocities), np.array(torques),
-                         np.array(pushes), np.array(estimates), foot_ok, sample.fall)
+                         np.array(pushes), np.array(estimates), tuple(phases), tuple(events), foot_ok, sample.fall)
 
 
 def replay_bag(robot: ContactRobot, impulse_table: GainTable, constant_table: GainTable, bag: Path,

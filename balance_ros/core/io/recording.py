@@ -302,7 +302,9 @@ class PushPlayback:
 
 # --------------------------------------------------------------------------- scenarios
 
-DIRECTIONS = {"forward": 0.0, "backward": math.pi}
+DIRECTIONS = {"forward": 0.0, "backward": math.pi, "left": -math.pi / 2, "right": math.pi / 2}
+"""Push directions by name: forward +x, backward −x, left +y, right −y (0 forward, clockwise
+from above positive)."""
 _PUSH_FIELDS = frozenset({"kind", "size", "height", "direction", "start", "duration"})
 _NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.-]*$")
 
@@ -375,29 +377,43 @@ def load_scenarios(path: str | Path) -> tuple[Scenario, ...]:
         doc = yaml.safe_load(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
         raise ConfigError(f"{path}: not valid YAML ({exc})") from exc
-    if not isinstance(doc, dict) or set(doc) != {"model", "scenarios"}:
-        raise ConfigError(f"{path}: must be a mapping with exactly 'model' and 'scenarios'")
+    if not isinstance(doc, dict) or not {"model", "scenarios"} <= set(doc) <= {"model", "demo", "scenarios"}:
+        raise ConfigError(f"{path}: must be a mapping with 'model', 'scenarios' and optionally 'demo'")
     head = _head_height(path, doc["model"])
     scenarios = doc["scenarios"]
     if not isinstance(scenarios, dict) or not scenarios:
         raise ConfigError(f"{path}: scenarios must be a non-empty mapping of name -> scenario")
-    return tuple(_scenario(str(name), raw, f"{path}: scenarios.{name}", head)
-                 for name, raw in scenarios.items())
+    loaded = tuple(_scenario(str(name), raw, f"{path}: scenarios.{name}", head) for name, raw in scenarios.items())
+    demo = doc.get("demo")
+    if demo is not None and demo not in scenarios:
+        raise ConfigError(f"{path}: demo: {demo!r} is not one of its scenarios")
+    return loaded
+
+
+def scenario_header(path: str | Path) -> tuple[Path, str | None]:
+    """A scenario file's model file (resolved) and its demo scenario (or None), without loading the model."""
+    path = Path(path)
+    try:
+        doc = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+        raise ConfigError(f"{path}: cannot read the scenario file ({exc})") from exc
+    if not isinstance(doc, dict) or not isinstance(doc.get("model"), str):
+        raise ConfigError(f"{path}: model must name a model file (relative to the file)")
+    return (path.parent / doc["model"]).resolve(), doc.get("demo")
 
 
 def _head_height(path: Path, raw: Any) -> float:
     """Upright height of the model's push frame: what 'head' stands for."""
-    if not isinstance(raw, dict) or not isinstance(raw.get("urdf"), str) or set(raw) - {"urdf", "push_frame"}:
-        raise ConfigError(f"{path}: model must be a mapping with 'urdf' (relative to the file) "
-                          "and optionally 'push_frame'")
+    if not isinstance(raw, str):
+        raise ConfigError(f"{path}: model must name a model file (relative to the file), e.g. models/sagittal.yaml")
     # Imported here: the model needs Pinocchio, which the nodes using this module never do.
-    from balance_ros.core.model.robot import load_model
+    from balance_ros.core.model.contact_robot import load_robot
 
     try:
-        model = load_model((path.parent / raw["urdf"]).resolve(), str(raw.get("push_frame", "head")))
+        robot = load_robot((path.parent / raw).resolve())
     except BalanceError as exc:
         raise ConfigError(f"{path}: model: {exc}") from exc
-    return model.head_height()
+    return robot.head_height()
 
 
 def _scenario(name: str, raw: Any, where: str, head: float) -> Scenario:
@@ -442,7 +458,7 @@ def _push(raw: Any, where: str, head: float) -> Push:
                                                                minimum=0.0, strict=True, word="'head'")
     direction_raw = raw.get("direction", "forward")
     direction = DIRECTIONS[direction_raw] if direction_raw in DIRECTIONS else _number(
-        direction_raw, f"{where}.direction", word="'forward', 'backward'")
+        direction_raw, f"{where}.direction", word=", ".join(f"'{name}'" for name in DIRECTIONS))
     return Push(kind, _number(raw.get("size"), f"{where}.size", minimum=0.0, strict=True), height, direction,
                 _number(raw.get("start"), f"{where}.start", minimum=0.0), duration)
 

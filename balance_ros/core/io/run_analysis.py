@@ -1,8 +1,9 @@
 """Reading a recorded run bag back into arrays and judging it (ROS-free).
 
 Used by the demo's summary and by the loop benchmark: did the robot stay up, how far did it
-move, how much torque did it use, how well did the estimator track the true push, and how
-fast was the control loop.
+move, how much torque did it use, how well did the estimator track the true push, when did a
+foot leave the ground, and how fast was the control loop.  Generic over the model: pushes are
+horizontal force vectors (any direction), feet are whatever the simulator's /diagnostics name.
 """
 
 from __future__ import annotations
@@ -16,13 +17,17 @@ import numpy as np
 from balance_ros.core.io import interfaces
 from balance_ros.core.io.bag_io import BagReader, deserialize
 from balance_ros.core.errors import BagError
-from balance_ros.core.model.robot import RobotModel
-from balance_ros.core.model.push import IMPULSE_DURATION
+from balance_ros.core.model.contact_robot import ContactRobot
+from balance_ros.core.model.push import IMPULSE_DURATION, direction_vector
 
 DETECTION_FORCE = 5.0
 """True push force (N) above which a push counts as started, for the detection delay."""
+LIFTED = " lifted"
+"""The simulator's /diagnostics episode of a foot off the ground is '<foot> lifted'."""
 SETTLED_AFTER_ONSET = 0.05
 """Seconds after onset after which a constant push's size and height are compared."""
+SETTLED_AFTER_END = 0.05
+"""Seconds after an impulse ended after which its estimate (the ended impulse) is compared."""
 
 
 def _stamp(header: object) -> float:
@@ -35,7 +40,11 @@ def _vector(v: object) -> np.ndarray:
 
 @dataclass(frozen=True)
 class RunRecord:
-    """The time series of one run, each indexed by its own stamps (sim time, s)."""
+    """The time series of one run, each indexed by its own stamps (sim time, s).
+
+    ``positions``, ``velocities``, ``efforts`` (n × joints); ``push_force`` (m × 3) the true push
+    force vector (world), ``push_height`` (m,) its height; ``estimate`` (k × estimate fields).
+    """
 
     joints: tuple[str, ...]
     state_time: np.ndarray
@@ -52,6 +61,16 @@ class RunRecord:
     def estimate_field(self, name: str) -> np.ndarray:
         """One field of the push estimate over time."""
         return self.estimate[:, interfaces.ESTIMATE_FIELDS.index(name)]
+
+    def estimated_force(self) -> np.ndarray:
+        """The estimated push force vector (k × 3, world) over time."""
+        directions = self.estimate_field("direction") if self.estimate.size else np.zeros(0)
+        return self.estimate_field("force")[:, None] * np.array([direction_vector(d) for d in directions]).reshape(-1, 3)
+
+    @property
+    def push_size(self) -> np.ndarray:
+        """The true push force's magnitude (N) over time."""
+        return np.linalg.norm(self.push_force, axis=1)
 
 
 def read_run(bag: str | Path, joints: tuple[str, ...]) -> RunRecord:
@@ -76,9 +95,10 @@ def read_run(bag: str | Path, joints: tuple[str, ...]) -> RunRecord:
             vel.append(np.asarray(msg.velocity)[order])
             eff.append(np.asarray(msg.effort)[order] if len(msg.effort) else np.full(len(joints), np.nan))
         elif message.topic == interfaces.PUSH_APPLIED:
-            push = interfaces.PushWrench.from_wrench(_vector(msg.wrench.force), _vector(msg.wrench.torque))
+            force = _vector(msg.wrench.force)
+            push = interfaces.PushWrench.from_wrench(force, _vector(msg.wrench.torque))
             push_t.append(_stamp(msg.header))
-            push_f.append(push.force * np.cos(push.direction))
+            push_f.append(force)
             push_h.append(push.height)
         elif message.topic == interfaces.PUSH_ESTIMATE:
             decoded = interfaces.PushEstimate.from_array(msg.layout.dim[0].label, list(msg.data))
@@ -93,7 +113,7 @@ def read_run(bag: str | Path, joints: tuple[str, ...]) -> RunRecord:
     empty = np.zeros((0, len(interfaces.ESTIMATE_FIELDS)))
     return RunRecord(
         joints, np.array(state_t), np.array(pos), np.array(vel), np.array(eff),
-        np.array(push_t), np.array(push_f), np.array(push_h),
+        np.array(push_t), np.array(push_f).reshape(-1, 3), np.array(push_h),
         np.array(est_t), np.array(est) if est else empty, tuple(diags),
     )
 
@@ -125,7 +145,7 @@ class PushEpisode:
 def _episode_bounds(run: RunRecord, active: np.ndarray) -> list[tuple[int, int]]:
     """[begin, finish) sample ranges of constant true push; a push that replaces another at
     once (a new force or height without a zero in between) starts a new episode."""
-    changed = np.concatenate([[False], (np.abs(np.diff(run.push_force)) > 1e-6)
+    changed = np.concatenate([[False], (np.linalg.norm(np.diff(run.push_force, axis=0), axis=1) > 1e-6)
                               | (np.abs(np.diff(run.push_height)) > 1e-6)])
     starts = np.flatnonzero(active & (changed | ~np.concatenate([[False], active[:-1]])))
     bounds = []
@@ -141,11 +161,11 @@ def push_episodes(run: RunRecord) -> list[PushEpisode]:
     """Split the true push into episodes and score the estimate on each.
 
     Impulses (shorter than 1.5 × the 0.1 s impulse) compare the N·s the estimator reports
-    once the push has ended; constant pushes compare the mean estimated force and height
-    from SETTLED_AFTER_ONSET after onset to the end.  The detection delay is the time from
-    the true onset to the first estimate reporting a push.
+    SETTLED_AFTER_END after the push ended; constant pushes compare the mean estimated force and
+    height from SETTLED_AFTER_ONSET after onset to the end.  The detection delay is the time from
+    the true onset to the first estimate reporting a running push (force > 0).
     """
-    active = np.abs(run.push_force) > DETECTION_FORCE
+    active = run.push_size > DETECTION_FORCE
     episodes = []
     kind = run.estimate_field("kind") if run.estimate.size else np.zeros(0)
     for begin, finish in _episode_bounds(run, active):
@@ -154,17 +174,16 @@ def push_episodes(run: RunRecord) -> list[PushEpisode]:
         impulsive = bool(end - start <= 1.5 * IMPULSE_DURATION)
         force = run.push_force[begin:finish]
         height = float(np.median(run.push_height[begin:finish]))
-        detected = np.flatnonzero((run.estimate_time >= start) & (kind > 0))
+        detected = np.flatnonzero((run.estimate_time >= start) & (kind > 0) & (run.estimate_field("force") > 0))
         delay = float(run.estimate_time[detected[0]] - start) if detected.size else math.inf
         if impulsive:
-            true_size = float(np.sum(force) * dt)
-            after = np.flatnonzero((run.estimate_time >= end) & (kind == 1))
-            row = run.estimate[after[min(5, after.size - 1)]] if after.size else None
+            true_size = float(np.linalg.norm(np.sum(force, axis=0)) * dt)
+            after = np.flatnonzero((run.estimate_time >= end + SETTLED_AFTER_END - 1e-9) & (kind == 1))
+            row = run.estimate[after[0]] if after.size else None
             est_size = float(row[interfaces.ESTIMATE_FIELDS.index("size")]) if row is not None else math.nan
             est_height = float(row[interfaces.ESTIMATE_FIELDS.index("height")]) if row is not None else math.nan
-            true_size = abs(true_size)
         else:
-            true_size = float(np.mean(np.abs(force)))
+            true_size = float(np.mean(np.linalg.norm(force, axis=1)))
             window = (run.estimate_time >= start + SETTLED_AFTER_ONSET) & (run.estimate_time < end)
             est_size = float(np.mean(run.estimate_field("force")[window])) if window.any() else math.nan
             est_height = float(np.mean(run.estimate_field("height")[window])) if window.any() else math.nan
@@ -174,8 +193,17 @@ def push_episodes(run: RunRecord) -> list[PushEpisode]:
 
 
 @dataclass(frozen=True)
+class LiftOff:
+    """A foot off the ground: from its lift-off to its touchdown (or a reset; inf: still up)."""
+
+    foot: str
+    start: float
+    end: float
+
+
+@dataclass(frozen=True)
 class RunSummary:
-    """What a user wants to know about a run."""
+    """What a user wants to know about a run (peaks by joint: rad or m, N·m or N)."""
 
     duration: float
     fell: bool
@@ -184,9 +212,26 @@ class RunSummary:
     peak_torques: dict[str, float]
     episodes: list[PushEpisode]
     loop: dict[str, float]
+    lift_offs: list[LiftOff]
 
 
-def summarize(run: RunRecord, model: RobotModel) -> RunSummary:
+def lift_offs(run: RunRecord) -> list[LiftOff]:
+    """The feet's lift-offs, from the simulator's '<foot> lifted' /diagnostics episodes."""
+    found, open_ = [], {}
+    for _, name, message, values in run.diagnostics:
+        key, _, _ = message.partition(":")
+        if name != "simulator" or not key.endswith(LIFTED) or values.get("event") not in ("start", "end"):
+            continue
+        foot = key[: -len(LIFTED)]
+        if values["event"] == "start":
+            open_[foot] = float(values["time"])
+        elif foot in open_:
+            found.append(LiftOff(foot, open_.pop(foot), float(values.get("time", math.nan))))
+    found += [LiftOff(foot, start, math.inf) for foot, start in open_.items()]
+    return sorted(found, key=lambda lift: lift.start)
+
+
+def summarize(run: RunRecord, model: ContactRobot) -> RunSummary:
     """Judge a run: a fall is a joint outside its limits, a non-finite state, or the
     simulator's 'fell:' diagnostic."""
     order = [model.joint_names.index(j) for j in run.joints]
@@ -214,6 +259,7 @@ def summarize(run: RunRecord, model: RobotModel) -> RunSummary:
         peak_torques={j: float(np.nanmax(np.abs(run.efforts[:, k]))) for k, j in enumerate(run.joints)},
         episodes=push_episodes(run),
         loop=loop,
+        lift_offs=lift_offs(run),
     )
 
 

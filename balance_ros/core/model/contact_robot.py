@@ -110,6 +110,12 @@ class ContactRobot:
         return tuple(f"{j}.position" for j in self.joint_names) + tuple(f"{j}.velocity" for j in self.joint_names)
 
     @property
+    def prismatic(self) -> np.ndarray:
+        """(nu,) bool: which controlled joints are prismatic (m, m/s, N) rather than revolute (rad, rad/s, N·m)."""
+        pm = self.pin_model
+        return np.array(["Prismatic" in pm.joints[pm.getJointId(name)].shortname() for name in self.joint_names])
+
+    @property
     def base_index(self) -> np.ndarray:
         """Configuration (= velocity) indices of the unactuated base joints (one degree of freedom each)."""
         return np.array([self.pin_model.joints[self.pin_model.getJointId(j.name)].idx_v
@@ -229,6 +235,23 @@ class ContactRobot:
                 local = np.asarray(data.oMi[segment.joint_id].actInv(world), dtype=float)
                 return PushPoint(segment.joint_id, self._body_name(segment.joint_id), local, float(height))
         raise ModelError(f"{self.spec.path}: no body of the push chain reaches height {height:.4f} m")
+
+    def push_chain_joints(self) -> tuple[str, ...]:
+        """The controlled joints on the push chain (from the push contact up to the push frame), in
+        joint order: the lateral model's left leg and waist, the sagittal model's ankle and hip."""
+        pm = self.pin_model
+
+        def ancestors(joint: int) -> set[int]:
+            chain = {joint}
+            while joint > 0:
+                joint = pm.parents[joint]
+                chain.add(joint)
+            return chain
+
+        contact = self.contact(self.spec.push_contact).joint_id
+        top = pm.frames[self._frame_id(self.spec.push_frame)].parentJoint
+        path = ancestors(contact) ^ ancestors(top)  # the joints below the common body, on either side
+        return tuple(name for name in self.joint_names if pm.getJointId(name) in path)
 
     def push_segments(self) -> tuple[tuple[int, float, float], ...]:
         """The bodies of the push chain with the upright heights they cover, bottom first:

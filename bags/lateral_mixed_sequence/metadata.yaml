@@ -1,0 +1,51 @@
+rosbag2_bagfile_information:
+  version: 9
+  storage_identifier: mcap
+  duration:
+    nanoseconds: 7600000000
+  starting_time:
+    nanoseconds_since_epoch: 500000000
+  message_count: 11
+  topics_with_message_count:
+    - topic_metadata:
+        name: /push/request
+        type: geometry_msgs/msg/WrenchStamped
+        serialization_format: cdr
+        offered_qos_profiles:
+          - history: keep_last
+            depth: 100
+            reliability: reliable
+            durability: volatile
+            deadline:
+              sec: 9223372036
+              nsec: 854775807
+            lifespan:
+              sec: 9223372036
+              nsec: 854775807
+            liveliness: automatic
+            liveliness_lease_duration:
+              sec: 9223372036
+              nsec: 854775807
+            avoid_ros_namespace_conventions: false
+        type_description_hash: RIHS01_8dc3deaf06b2ab281f9f9a742a8961c328ca7cec16e3fd6586d3a5c83fa78f77
+      message_count: 11
+  compression_format: ''
+  compression_mode: ''
+  relative_file_paths:
+    - lateral_mixed_sequence_0.mcap
+  files:
+    - path: lateral_mixed_sequence_0.mcap
+      starting_time:
+        nanoseconds_since_epoch: 500000000
+      duration:
+        nanoseconds: 7600000000
+      message_count: 11
+  custom_data:
+    scenario: lateral_mixed_sequence
+    description: 'Like paper Fig. 5, sideways: a 6 s sequence of impulsive and constant pushes of changing size and height (legs 0.5 m, torso 1.0 m, head), to the left and to the right, each followed by 0.6-1 s before the next, then 2.5 s to recover. Sizes stay within what the upright LQR recovers by the paper''s criterion (head impulses up to about 7 N*s, constant head pushes up to about 20 N; the optimised lateral tables will take more).'
+    pushes: '[{kind: impulse, size: 4.0, height: 1.314, direction: -1.570796, start: 0.5, duration: 0.1}, {kind: constant, size: 12.0, height: 0.5, direction: 1.570796, start: 1.3, duration: 1.0}, {kind: impulse, size: 5.0, height: 1.0, direction: 1.570796, start: 3.0, duration: 0.1}, {kind: constant, size: 15.0, height: 1.314, direction: -1.570796, start: 3.8, duration: 1.0}, {kind: impulse, size: 6.0, height: 0.5, direction: -1.570796, start: 5.5, duration: 0.1}]'
+    recovery: '2.5'
+    duration: '8.1'
+    stamps: seconds from the scenario start (push_player shifts them to sim time)
+    generator: balance-make-bags from push_scenarios_lateral.yaml
+  ros_distro: jazzy
