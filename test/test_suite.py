@@ -16,7 +16,7 @@ from rosbags.rosbag2 import Reader
 from balance_ros.core.control.gain_table import GainTable, load_table
 from balance_ros.core.control.lqr_tables import upright_lqr_tables
 from balance_ros.core.io import interfaces
-from balance_ros.core.io.recording import load_push_schedule, load_scenarios, write_scenario_bag
+from balance_ros.core.io.recording import load_push_schedule, load_scenarios, offered_qos, write_scenario_bag
 from balance_ros.core.model.contact_robot import ContactRobot, load_robot
 from balance_ros.core.model.push import PushKind
 from balance_ros.core.parameters import foot_topics, table_path
@@ -101,8 +101,14 @@ def test_run_bag_reads_back_with_rosbags(case: Case) -> None:
     for topic in (*feet, interfaces.PUSH_APPLIED, interfaces.CLOCK):
         assert abs(counts[topic] - states) <= 1, (topic, counts[topic], states)
     # the estimator and controller answer every state (the last may be cut by the shutdown)
-    for topic in (interfaces.PUSH_ESTIMATE, interfaces.EFFORT_COMMANDS, interfaces.DESIRED_STATE):
+    for topic in (interfaces.PUSH_ESTIMATE, interfaces.EFFORT_COMMANDS):
         assert states - 2 <= counts[topic] <= states + 2, (topic, counts[topic], states)
+    # the scheduler too, but its desired state is latched with a history of one (a late controller
+    # gets the current one): a recorder falling behind may miss some, at most 20 ms of sim time's
+    # worth (2 at 100 Hz, as the other topics; 20 at 1 kHz)
+    lost = round(0.02 / case.model.spec.control_period)
+    assert states - lost <= counts[interfaces.DESIRED_STATE] <= states + 2, (counts[interfaces.DESIRED_STATE], states)
+    assert offered_qos(interfaces.DESIRED_STATE).depth == 1
 
 
 def test_estimator_meets_its_targets(case: Case) -> None:
