@@ -67,3 +67,19 @@ def test_lateral_scheduled_beats_the_upright_lqr_where_it_fails() -> None:
         verdicts[name] = judge_contact_run(r, run)
     assert not verdicts["lqr"].physical
     assert verdicts["scheduled"].physical, verdicts["scheduled"].reason
+
+
+@pytest.mark.parametrize('kind', list(PushKind))
+def test_lateral_recovering_entries_are_stable(kind: PushKind) -> None:
+    """Every entry the table says recovers makes the loop linearised at its equilibrium stable: a
+    finite rollout cannot see a slow divergence, so the optimiser checks it and this holds it."""
+    from balance_ros.core.optimization.config import load_optimize_config
+    problems = load_optimize_config(REPO / 'config' / 'optimize_lateral.yaml').problems()
+    table = _lateral(kind)
+    checked = 0
+    for entry in table.entries:
+        if entry.recovered_paper and entry.direction > 0:
+            radius = problems.closed_loop_radius(Push(kind, entry.size, entry.height, entry.direction), entry.gains)
+            assert radius < 1.0, (entry.size, entry.height, radius)
+            checked += 1
+    assert checked >= 10

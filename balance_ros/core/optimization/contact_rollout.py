@@ -36,7 +36,7 @@ from balance_ros.core.dynamics.symbolic import SymbolicModel
 from balance_ros.core.errors import ConfigError
 from balance_ros.core.model.contact_robot import ContactRobot
 from balance_ros.core.model.push import Push, PushKind
-from balance_ros.core.optimization.constrained_lqr import lqr_gains
+from balance_ros.core.optimization.constrained_lqr import linearize, lqr_gains, spectral_radius
 from balance_ros.core.optimization.evaluation import Verdict
 from balance_ros.core.optimization.rollout import _COMPILED, FOOT_CHECKS
 from balance_ros.core.optimization.statics import Equilibrium, Statics
@@ -333,9 +333,23 @@ class ContactProblems:
             columns.append(self.factory.start_state(found.state.q, found.state.v, normals))
         return np.column_stack(columns)
 
+    def closed_loop_radius(self, push: Push, gains: np.ndarray) -> float:
+        """Spectral radius of the control-period map linearised at the push's equilibrium under
+        the gains (on the constraint manifold); ≥ 1: the loop diverges, however slowly."""
+        found, force = self._equilibrium(push)
+        spec = self.model.spec
+        lin = linearize(self.statics.dynamics, found, force, self.model.push_point(push.height),
+                        spec.physics_dt, spec.substeps)
+        return spectral_radius(lin, gains)
+
     def evaluate(self, problem, gains: np.ndarray) -> tuple[float, Verdict]:
+        """As ``GainProblems.evaluate``; gains whose linearised loop is unstable never recover:
+        a rollout of finite length would miss a slow divergence."""
         robot, standing = self.model, self.statics.upright.state
         total, worst = 0.0, Verdict(True, True, "recovered")
+        radius = self.closed_loop_radius(problem.push, gains)
+        if radius >= 1.0:
+            worst = Verdict(False, False, f"closed loop unstable at the equilibrium (spectral radius {radius:.6f})")
         for column in problem.starts.T:
             start = ContactState(column[: robot.nq].copy(), column[robot.nq: robot.nq + robot.nv].copy(),
                                  standing.phase, standing.anchors)
