@@ -83,3 +83,14 @@ def test_lateral_recovering_entries_are_stable(kind: PushKind) -> None:
             assert radius < 1.0, (entry.size, entry.height, radius)
             checked += 1
     assert checked >= 10
+
+
+@pytest.mark.parametrize('kind', list(PushKind))
+def test_lateral_tables_come_from_the_shipped_config(kind: PushKind) -> None:
+    """The shipped lateral tables were built from the shipped config and model file (regenerate
+    with balance-optimize config/optimize_lateral.yaml after changing either)."""
+    from balance_ros.core.model.robot import file_checksum
+    table = _lateral(kind)
+    assert table.provenance["config_sha256"] == file_checksum(REPO / 'config' / 'optimize_lateral.yaml')
+    assert table.model_spec is not None
+    assert table.model_spec.sha256 == robot('lateral').spec_checksum
