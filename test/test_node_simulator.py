@@ -438,6 +438,7 @@ def test_lateral_feet_phase_and_lift_episodes(context: Context, tmp_path: Path) 
         assert first.effort[knee] == pytest.approx(statics.upright.efforts[joints.index('left_knee')], rel=1e-9)
         assert first.effort[knee] == pytest.approx(192.4, abs=0.1)
         stamp = ns(states[5].header.stamp)
+        spin_until(lambda: all(stamp in feet[c.name] for c in lateral.contacts), 'the foot wrenches of one stamp')
         for contact in lateral.contacts:
             assert feet[contact.name][stamp].header.frame_id == contact.spec.frame
             assert feet[contact.name][stamp].wrench.force.z == pytest.approx(lateral.weight / 2, rel=1e-3)
