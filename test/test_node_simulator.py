@@ -421,8 +421,10 @@ def test_lateral_feet_phase_and_lift_episodes(context: Context, tmp_path: Path) 
         return len(statuses)
 
     def push(size: float) -> None:
+        # stamped 0.5 s of sim time ahead, so that both requests arrive before their stamps even when
+        # this process lags the simulator (a late end request would shorten the impulse)
         now = ns(states[-1].header.stamp)
-        for begin, force in ((now + 50_000_000, 10 * size), (now + 150_000_000, 0.0)):
+        for begin, force in ((now + 500_000_000, 10 * size), (now + 600_000_000, 0.0)):
             msg = WrenchStamped()
             msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(begin, 1_000_000_000)
             f, m = interfaces.PushWrench(force, lateral.head_height(), -math.pi / 2).to_wrench()  # towards +y

@@ -42,8 +42,8 @@ rosbag2_bagfile_information:
       message_count: 11
   custom_data:
     scenario: lateral_mixed_sequence
-    description: 'Like paper Fig. 5, sideways: a 6 s sequence of impulsive and constant pushes of changing size and height (legs 0.5 m, torso 1.0 m, head), to the left and to the right, each followed by 0.6-1 s before the next, then 2.5 s to recover. Sizes stay within what the upright LQR recovers by the paper''s criterion (head impulses up to about 7 N*s, constant head pushes up to about 20 N; the optimised lateral tables will take more).'
-    pushes: '[{kind: impulse, size: 4.0, height: 1.314, direction: -1.570796, start: 0.5, duration: 0.1}, {kind: constant, size: 12.0, height: 0.5, direction: 1.570796, start: 1.3, duration: 1.0}, {kind: impulse, size: 5.0, height: 1.0, direction: 1.570796, start: 3.0, duration: 0.1}, {kind: constant, size: 15.0, height: 1.314, direction: -1.570796, start: 3.8, duration: 1.0}, {kind: impulse, size: 6.0, height: 0.5, direction: -1.570796, start: 5.5, duration: 0.1}]'
+    description: 'Like paper Fig. 5, sideways: a 6 s sequence of impulsive and constant pushes of changing size and height (pelvis 0.661 m, torso 1.0 m, head), to the left and to the right, each followed by 0.6-1 s before the next, then 2.5 s to recover. Heights stay on the lateral tables'' rows (0.661 m to the head) and sizes within what the node-suite chain recovers with them (the chain, estimator in the loop, is weaker than the tables alone: README, Results).'
+    pushes: '[{kind: impulse, size: 4.0, height: 1.314, direction: -1.570796, start: 0.5, duration: 0.1}, {kind: constant, size: 10.0, height: 1.0, direction: 1.570796, start: 1.3, duration: 1.0}, {kind: impulse, size: 3.0, height: 0.661, direction: 1.570796, start: 3.0, duration: 0.1}, {kind: constant, size: 10.0, height: 1.314, direction: -1.570796, start: 3.8, duration: 1.0}, {kind: impulse, size: 4.0, height: 1.0, direction: -1.570796, start: 5.5, duration: 0.1}]'
     recovery: '2.5'
     duration: '8.1'
     stamps: seconds from the scenario start (push_player shifts them to sim time)
