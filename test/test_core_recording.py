@@ -141,13 +141,19 @@ def test_shipped_scenarios_follow_the_paper(shipped: dict) -> None:
     assert {p.direction for p in mixed.pushes} == {0.0, math.pi}
 
 
-def test_lateral_sequence_is_sideways_and_within_the_upright_lqr(shipped: dict) -> None:
-    """Left and right impulses and constant pushes at the legs, torso and head, within what the
+def test_lateral_sequence_is_sideways_and_on_the_table_rows(shipped: dict) -> None:
+    """Left and right impulses and constant pushes at the pelvis, torso and head: on the lateral
+    tables' rows (a push below the lowest row is clamped to it, and fell), and within what the
     upright LQR recovers by the paper's criterion (impulses <= 6 N*s, constant <= 20 N)."""
+    from balance_ros.core.control.gain_table import load_table
     lateral = shipped["lateral_mixed_sequence"]
     assert {p.kind for p in lateral.pushes} == set(PushKind)
     assert {p.direction for p in lateral.pushes} == {-math.pi / 2, math.pi / 2}
-    assert {round(p.height, 4) for p in lateral.pushes} == {0.5, 1.0, 1.314}
+    assert {round(p.height, 4) for p in lateral.pushes} == {0.661, 1.0, 1.314}
+    repo = Path(__file__).resolve().parent.parent
+    for kind in PushKind:
+        heights = load_table(repo / "gain_tables" / f"lateral_{kind.value}.json").heights
+        assert all(heights[0] - 1e-9 <= p.height <= heights[-1] + 1e-9 for p in lateral.pushes if p.kind is kind)
     assert all(p.size <= (6.0 if p.kind is PushKind.IMPULSE else 20.0) for p in lateral.pushes)
 
 
