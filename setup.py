@@ -20,6 +20,7 @@ CONSOLE_SCRIPTS = [
     'balance-make-bags = balance_ros.tools.make_bags:main',
     'balance-params = balance_ros.tools.params:main',
     'balance-table = balance_ros.tools.table:main',
+    'balance-reference-limits = balance_ros.tools.reference_limits:main',
     'simulator = balance_ros.nodes.simulator:main',
     'push_estimator = balance_ros.nodes.push_estimator:main',
     'gain_scheduler = balance_ros.nodes.gain_scheduler:main',

@@ -20,7 +20,9 @@ from tqdm import tqdm
 from balance_ros.core.optimization import benchmark, contact_benchmark
 from balance_ros.core.optimization.benchmark import CRITERIA
 from balance_ros.core.errors import BalanceError, ConfigError
+from balance_ros.core.model.contact_robot import load_robot
 from balance_ros.core.model.push import PushKind
+from balance_ros.core.optimization.reference_limit import load_reference_limits
 
 # Reference limits: the largest push any controller within the same joint and torque limits
 # recovers from, push at the head, ending at rest; measured by trajectory optimisation by the
@@ -44,18 +46,21 @@ CELL = 13
 
 
 def reference_limits(model: str) -> dict[str, dict[str, float]]:
-    """Per case and criterion, the largest push any controller within the same limits recovers from."""
+    """Per case and criterion, the largest push any controller within the same limits recovers from.
+
+    Lateral: the shipped trajectory-optimisation figures, checked against the model file and URDF
+    (a stale file is refused); its 'paper' figure is the feet-bolted bound, an upper bound, so a
+    controller's 'paper' percentage of it is a lower bound.
+    """
     if model == "sagittal":
         return REFERENCE_LIMITS
     if not LATERAL_LIMITS.is_file():
         raise ConfigError(f"{LATERAL_LIMITS}: not found (make it with: balance-reference-limits "
                           f"config/models/lateral.yaml --output {LATERAL_LIMITS})")
-    doc = json.loads(LATERAL_LIMITS.read_text())
-    try:
-        return {case: {"paper": float(v["paper"]), "physical": float(v["physical"])}
-                for case, v in doc["limits"].items()}
-    except (KeyError, TypeError, ValueError) as exc:
-        raise ConfigError(f"{LATERAL_LIMITS}: malformed limits ({exc})") from exc
+    robot = load_robot(CONFIG_DIR / "models" / "lateral.yaml")
+    document = load_reference_limits(LATERAL_LIMITS, robot)
+    return {case: {"paper": float(entry["paper_bound"]), "physical": float(entry["physical"])}
+            for case, entry in document["limits"].items()}
 
 
 def format_table(result: dict[str, Any], module: Any, limits: dict[str, dict[str, float]]) -> str:

@@ -48,8 +48,8 @@ torque_controller:
     foot_load_timeout: 5  # a foot wrench stamped more than this many control periods from the joint state is stale
     stale_foot_load: 0.5  # while a foot's wrench is stale, its clip assumes this fraction of its upright normal force (never more than its last valid one)
     fallback: damping  # command while joint states are stale: 'damping' or 'zero'
-    damping: 20.0  # damping gain D (N m s/rad) of the fallback tau = -D v_last
-    damping_periods: 20  # the damping fallback uses the last valid velocity until it is this many control periods old (wall time), then commands zero torque
+    damping: 20.0  # damping gain D (N m s/rad) of the fallback tau = u_d - D v_last
+    damping_periods: 20  # the damping fallback uses the last valid velocity until it is this many control periods old (wall time), then commands the desired efforts u_d alone
 
 recorder:
   ros__parameters:

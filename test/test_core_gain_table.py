@@ -74,7 +74,7 @@ def _wide_table(nu: int, nx: int, sizes: tuple[float, ...], heights: tuple[float
     states = tuple(f'state_{n}' for n in range(nx))
     entries = [TableEntry(s, h, d, rng.normal(0, 300, (nu, nx)), rng.normal(0, 0.1, nx), float(rng.uniform(1, 9)),
                           bool(rng.integers(2)), bool(rng.integers(2)), bool(rng.integers(2)), f'{s} {h} {d} ünï',
-                          bool(rng.integers(2)), rng.normal(0, 50, nu))
+                          bool(rng.integers(2)), rng.normal(0, 50, nu), bool(rng.integers(2)))
                for h in heights for d in directions for s in sizes]
     return GainTable(
         kind=PushKind.CONSTANT, model_name='lateral', urdf='lateral.urdf', urdf_sha256='f' * 64, joints=efforts,
@@ -194,6 +194,19 @@ def test_u_desired_defaults_to_zero() -> None:
     np.testing.assert_array_equal(entry.u_desired, np.zeros(3))
     assert Lookup(np.ones((2, 4)), np.zeros(4), (), True, True).u_desired.shape == (2,)
     assert not np.any(Lookup(np.ones((2, 4)), np.zeros(4), (), True, True).u_desired)
+
+
+def test_a_file_without_size_blend_flags_reads_them_as_unverified(tmp_path: Path) -> None:
+    """A version-2 file written before blend_larger_recovers existed loads with it false
+    everywhere: its blends between sizes were never checked."""
+    path = tmp_path / 'table.json'
+    _table().save(path)
+    doc = json.loads(path.read_text())
+    assert np.all(doc['grid'].pop('blend_larger_recovers'))
+    path.write_text(json.dumps(doc))
+    table = load_table(path)
+    assert not any(e.blend_larger_recovers for e in table.entries)
+    assert table.lookup(2.0, 0.5, 0.0).recovered_paper and not table.lookup(4.0, 0.5, 0.0).recovered_paper
 
 
 # --- version 1 ------------------------------------------------------------------------------------
@@ -619,6 +632,19 @@ def test_lookup_reports_unrecovered_neighbours() -> None:
     assert table.lookup(2.0, 0.5, 0.0).recovered_paper
     assert not table.lookup(4.0, 0.5, 0.0).recovered_paper
     assert not table.lookup(4.0, 0.5, 0.0).recovered_physical
+    assert table.lookup(4.0, 0.5, math.pi).recovered_paper
+
+
+def test_lookup_between_sizes_is_only_as_recovered_as_their_blend() -> None:
+    """Halfway between two sizes whose blend the table could not verify, the lookup says "not
+    recovering"; at the sizes themselves, and between other sizes, it does not."""
+    table = _table()
+    entries = tuple(replace(e, blend_larger_recovers=False) if (e.size, e.height, e.direction) == (2.0, 0.5, 0.0)
+                    else e for e in table.entries)
+    table = replace(table, entries=entries)
+    assert table.lookup(2.0, 0.5, 0.0).recovered_paper and table.lookup(6.0, 0.5, 0.0).recovered_paper
+    assert not table.lookup(4.0, 0.5, 0.0).recovered_paper and not table.lookup(4.0, 1.0, 0.0).recovered_physical
+    assert table.lookup(1.0, 0.5, 0.0).recovered_paper and table.lookup(4.0, 1.5, 0.0).recovered_paper
     assert table.lookup(4.0, 0.5, math.pi).recovered_paper
 
 

@@ -94,3 +94,32 @@ def test_lateral_tables_come_from_the_shipped_config(kind: PushKind) -> None:
     assert table.provenance["config_sha256"] == file_checksum(REPO / 'config' / 'optimize_lateral.yaml')
     assert table.model_spec is not None
     assert table.model_spec.sha256 == robot('lateral').spec_checksum
+
+
+@pytest.mark.parametrize('kind', list(PushKind))
+def test_lateral_size_blends_are_as_the_table_marks_them(kind: PushKind) -> None:
+    """Between two neighbouring sizes that both recover, the lookup halfway counts as recovering
+    exactly where the table marks the blend verified; there the halfway push recovers in the
+    simulation where feet lift and land (by the paper's criterion, and the physical one where
+    both entries meet it).  Checked on every row of the optimised direction."""
+    from balance_ros.core.optimization.contact_benchmark import load_contact_bench, recovers
+    bench = load_contact_bench(REPO / 'config' / 'optimize_lateral.yaml')
+    table, scheduled = bench.tables[kind], bench.controllers['scheduled']
+    k = int(np.argmax(table.directions))
+    pairs = marked = 0
+    for j in range(table.heights.size):
+        for i in range(table.sizes.size - 1):
+            a, b = table.entry(i, j, k), table.entry(i + 1, j, k)
+            if not (a.recovered_paper and b.recovered_paper):
+                continue
+            pairs += 1
+            push = Push(kind, 0.5 * (a.size + b.size), a.height, a.direction)
+            found = table.lookup(push.size, push.height, push.direction)
+            assert found.recovered_paper == a.blend_larger_recovers, (push, a.note)
+            if not a.blend_larger_recovers:
+                marked += 1
+                continue
+            assert recovers(bench, scheduled, push, 'paper'), push
+            if a.recovered_physical and b.recovered_physical:
+                assert recovers(bench, scheduled, push, 'physical'), push
+    assert pairs >= 10 and marked <= 0.25 * pairs, f'{marked} of {pairs} size blends unverified'

@@ -327,7 +327,8 @@ def test_nothing_is_published_before_the_first_joint_state(sagittal: ContactRobo
 
 
 def test_stale_joint_states_damping_then_zero_then_recovery(sagittal: ContactRobot, table: GainTable) -> None:
-    """Stale → −D v_last clipped with the stale foot load, zero once v_last is too old; a new state recovers."""
+    """Stale → u_d − D v_last (u_d = 0 here) clipped with the stale foot load, u_d once v_last is too old;
+    a new state recovers."""
     controller = make(sagittal, table, damping=400.0)
     feed(controller, 1.0, (0.0, 0.0), (0.1, -0.2), now=10.0, wrench_z=sagittal.weight)
     assert controller.tick(10.049).command is None
@@ -339,6 +340,15 @@ def test_stale_joint_states_damping_then_zero_then_recovery(sagittal: ContactRob
     out = feed(controller, 0.5, (0.0, 0.0), now=10.3)  # resynchronised: an older stamp is accepted
     assert out.command is not None and STALE in keys(out, Cleared)
     assert controller.tick(10.31).command is None
+
+
+def test_the_damping_fallback_keeps_the_desired_efforts(sagittal: ContactRobot, table: GainTable) -> None:
+    """Stale → u_d − D v_last while v_last is fresh, then u_d alone (a knee preload is not dropped)."""
+    controller = make(sagittal, table, damping=10.0)
+    controller.on_desired(1.0, list(JOINTS), [0.0, 0.0], [0.0, 0.0], [3.0, -2.0])
+    feed(controller, 1.0, (0.0, 0.0), (0.1, -0.2), now=10.0, wrench_z=sagittal.weight)
+    np.testing.assert_allclose(controller.tick(10.05).command, [3.0 - 1.0, -2.0 + 2.0])
+    np.testing.assert_allclose(controller.tick(10.201).command, [3.0, -2.0])
 
 
 def test_staleness_is_judged_on_the_ros_clock(sagittal: ContactRobot, table: GainTable) -> None:

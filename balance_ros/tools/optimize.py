@@ -9,11 +9,9 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import functools
-import multiprocessing
 import platform
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -28,8 +26,10 @@ from balance_ros.core.errors import BalanceError
 from balance_ros.core.control.gain_table import GainTable, ModelSpecFile, TableEntry, load_table
 from balance_ros.core.model.mirror import mirror_direction, mirror_gains
 from balance_ros.core.model.robot import file_checksum
-from balance_ros.core.optimization.optimize import GainProblems, gain_bounds, optimize_series, repair_height_blends
+from balance_ros.core.optimization.optimize import (GainProblems, gain_bounds, optimize_series, repair_height_blends,
+                                                    repair_size_blends)
 from balance_ros.core.model.push import IMPULSE_DURATION, Push, PushKind
+from balance_ros.tools.parallel import run_in_workers
 
 BOUND_REASON = (
     "|K| <= gain_bound_factor x the upright LQR's largest gain of the same torque row and "
@@ -93,8 +93,8 @@ def _mirror_rows(config: OptimizeConfig, spec: TableSpec,
         results[(spec.kind, height, direction)] = rows
 
 
-def _row(config_path: str, kind: str, height: float, direction: float, ticks: object,
-         impulse_table: str | None) -> list[TableEntry]:
+def _row(config_path: str, kind: str, height: float, direction: float, impulse_table: str | None,
+         ticks: object) -> list[TableEntry]:
     config, problems, _, bounds = _setup(config_path)
     push_kind = PushKind(kind)
     spec = config.table(push_kind)
@@ -108,7 +108,7 @@ def _row(config_path: str, kind: str, height: float, direction: float, ticks: ob
 
     return optimize_series(
         problems, push_kind, list(spec.sizes), height, direction, bounds, config.optimizer,
-        progress=lambda: ticks.put(1), onset_gains=onset_gains,
+        progress=lambda: ticks.put((1, None)), onset_gains=onset_gains,
     )
 
 
@@ -123,36 +123,17 @@ def build_table(config: OptimizeConfig, kind: PushKind, workers: int, impulse_ta
     mirrored = _mirrored(config, specs[0])
     rows = [(spec, h, d) for spec in specs for h in spec.heights for d in spec.directions if (h, d) not in mirrored]
     total = sum(len(spec.sizes) for spec, _, _ in rows)
-    results: dict[tuple[PushKind, float, float], list[TableEntry]] = {}
     started = time.perf_counter()
-    context = multiprocessing.get_context("spawn")
-    with context.Manager() as manager, ProcessPoolExecutor(workers, mp_context=context) as pool:
-        ticks = manager.Queue()
-        futures = {
-            pool.submit(_row, str(config.path), spec.kind.value, h, d, ticks, onset): (spec.kind, h, d)
-            for spec, h, d in rows
-        }
-        with tqdm(total=total, unit="entry", desc="optimising gains", file=sys.stderr) as bar:
-            pending = set(futures)
-            while pending:
-                while not ticks.empty():
-                    ticks.get()
-                    bar.update()
-                done = {f for f in pending if f.done()}
-                for future in done:
-                    results[futures[future]] = future.result()
-                pending -= done
-                time.sleep(0.1)
-            while not ticks.empty():
-                ticks.get()
-                bar.update()
+    results = run_in_workers(
+        _row, {(spec.kind, h, d): (str(config.path), spec.kind.value, h, d, onset) for spec, h, d in rows},
+        workers, total, "optimising gains", "entry")
     _mirror_rows(config, specs[0], results)
     return _finish(config, specs[0], results, time.perf_counter() - started, onset)
 
 
 def _finish(config: OptimizeConfig, spec: TableSpec, results: dict[tuple[PushKind, float, float], list[TableEntry]],
             seconds: float, onset: str | None) -> GainTable:
-    """The last pass (gains between neighbouring rows must recover), then the table.
+    """The last pass (gains between neighbouring rows, then sizes, must recover), then the table.
 
     Mirrored directions are not checked again: they are the mirror images of checked rows.
     """
@@ -160,12 +141,14 @@ def _finish(config: OptimizeConfig, spec: TableSpec, results: dict[tuple[PushKin
     started = time.perf_counter()
     mirrored = _mirrored(config, spec)
     directions = [d for d in spec.directions if not all((h, d) in mirrored for h in spec.heights)]
-    with tqdm(total=len(spec.sizes) * (len(spec.heights) - 1) * len(directions), unit="pair",
-              desc="checking gains between rows", file=sys.stderr) as bar:
+    pairs = len(spec.sizes) * (len(spec.heights) - 1) + (len(spec.sizes) - 1) * len(spec.heights)
+    with tqdm(total=pairs * len(directions), unit="pair", desc="checking gains between rows and sizes",
+              file=sys.stderr) as bar:
         for direction in directions:
             rows = {h: results[(spec.kind, h, direction)] for h in spec.heights}
-            repaired = repair_height_blends(problems, spec.kind, rows, bounds, config.optimizer, bar.update)
-            results.update({(spec.kind, h, direction): entries for h, entries in repaired.items()})
+            rows = repair_height_blends(problems, spec.kind, rows, bounds, config.optimizer, bar.update)
+            rows = repair_size_blends(problems, spec.kind, rows, bounds, config.optimizer, bar.update)
+            results.update({(spec.kind, h, direction): entries for h, entries in rows.items()})
     _mirror_rows(config, spec, results)
     return _assemble(config, spec, results, seconds + time.perf_counter() - started, onset)
 
@@ -254,7 +237,7 @@ def main(argv: list[str] | None = None) -> int:
                 done = load_table(args.from_tables / outputs[kind].name, config.load_model())
                 onset = done.provenance.get("onset_table")
                 table = _finish(config, config.table(kind), rows_of(done), float(done.provenance["build_seconds"]),
-                                None if onset is None else str(args.from_tables / onset["file"]))
+                                None if onset is None else str(impulse))
             else:
                 table = build_table(config, kind, args.workers or config.workers, impulse)
             output = outputs[kind]

@@ -39,10 +39,14 @@ GRID_FIELDS: tuple[tuple[str, str, tuple[str, ...], str], ...] = (
     ("recovered_paper", "recovered_paper", (), "boolean"),
     ("recovered_physical", "recovered_physical", (), "boolean"),
     ("blend_above_recovers", "blend_above_recovers", (), "boolean"),
+    ("blend_larger_recovers", "blend_larger_recovers", (), "boolean"),
     ("note", "note", (), "string"),
 )
 """Each ``grid`` array of a version-2 file: key, TableEntry attribute, dimensions after the
 grid's (size, height, direction), and the type of its elements."""
+OPTIONAL_GRID_FIELDS = {"blend_larger_recovers": False}
+"""Grid arrays that files written before they existed lack, and the value read in their place
+(blends between sizes were not checked then: not verified)."""
 VECTOR_FIELDS = tuple((key, attr, dims) for key, attr, dims, _ in GRID_FIELDS if dims)
 """The grid fields with a vector or matrix per entry (K, x_d, u_d), which must be finite:
 key, TableEntry attribute, dimensions."""
@@ -68,7 +72,10 @@ class TableEntry:
     recovered_physical: bool
     note: str = ""
     blend_above_recovers: bool = True
+    """Whether the gains halfway between this entry and the next height up recover the halfway push."""
     u_desired: np.ndarray | None = None
+    blend_larger_recovers: bool = True
+    """Whether the gains halfway between this entry and the next size up recover the halfway push."""
 
     def __post_init__(self) -> None:
         if self.u_desired is None:
@@ -220,8 +227,9 @@ class GainTable:
 
         Directions interpolate linearly around the circle when the axis has three or more
         directions; a planar table (e.g. forward and backward only) uses the nearest one.
-        Between two rows the result only counts as recovering where the table verified that
-        the blend of those rows recovers (``blend_above_recovers`` of the lower row's entries).
+        Between two rows (sizes) the result only counts as recovering where the table verified
+        that the blend recovers (``blend_above_recovers`` (``blend_larger_recovers``) of the
+        lower height's (size's) entries).
         """
         clamped: list[str] = []
         size_pairs = _bracket(self.sizes, size, "size", clamped)
@@ -232,6 +240,7 @@ class GainTable:
         u_desired = np.zeros(self.u_desired.shape[3:])
         paper = physical = True
         blended = len([w for _, w in height_pairs if w > 0]) == 2
+        size_blended = len([w for _, w in size_pairs if w > 0]) == 2
         for i, wi in size_pairs:
             for j, wj in height_pairs:
                 for k, wk in direction_pairs:
@@ -242,7 +251,8 @@ class GainTable:
                     desired += weight * self.desired[i, j, k]
                     u_desired += weight * self.u_desired[i, j, k]
                     entry = self._grid[(i, j, k)]
-                    verified = entry.blend_above_recovers or not blended or j != height_pairs[0][0]
+                    verified = ((entry.blend_above_recovers or not blended or j != height_pairs[0][0])
+                                and (entry.blend_larger_recovers or not size_blended or i != size_pairs[0][0]))
                     paper &= entry.recovered_paper and verified
                     physical &= entry.recovered_physical and verified
         return Lookup(gains, desired, tuple(clamped), paper, physical, u_desired)
@@ -293,7 +303,7 @@ def _dumps(value: Any, indent: int = 0) -> str:
     if isinstance(value, dict) and value:
         items = [f"{pad}{json.dumps(k)}: {_dumps(v, indent + 1)}" for k, v in value.items()]
         return "{\n" + ",\n".join(items) + end + "}"
-    if isinstance(value, list) and any(isinstance(v, (list, dict)) for v in value):
+    if isinstance(value, (list, tuple)) and any(isinstance(v, (list, tuple, dict)) for v in value):
         return "[\n" + ",\n".join(pad + _dumps(v, indent + 1) for v in value) + end + "]"
     return json.dumps(value)
 
@@ -456,6 +466,7 @@ def _v1_entries(doc: dict[str, Any], name: str) -> tuple[TableEntry, ...]:
                     recovered_paper=bool(raw["recovered_paper"]),
                     recovered_physical=bool(raw["recovered_physical"]), note=str(raw.get("note", "")),
                     blend_above_recovers=_flag(raw, "blend_above_recovers", where),
+                    blend_larger_recovers=False,  # version 1 never checked blends between sizes
                 )
             )
         except KeyError as exc:
@@ -475,7 +486,10 @@ def _v2_entries(doc: dict[str, Any], name: str, header: dict[str, Any]) -> tuple
     axes = header["sizes"], header["heights"], header["directions"]
     sizes = {**{d: axis.size for d, axis in zip(AXES, axes)},
              "efforts": len(header["efforts"]), "states": len(header["states"])}
-    values = {attr: _grid_values(grid, key, dims, leaf, sizes, where) for key, attr, dims, leaf in GRID_FIELDS}
+    count = math.prod(sizes[d] for d in AXES)
+    values = {attr: (_grid_values(grid, key, dims, leaf, sizes, where) if key in grid or key not in OPTIONAL_GRID_FIELDS
+                     else [OPTIONAL_GRID_FIELDS[key]] * count)
+              for key, attr, dims, leaf in GRID_FIELDS}
     return tuple(
         TableEntry(size=float(axes[0][i]), height=float(axes[1][j]), direction=float(axes[2][k]),
                    **{attr: column[n] for attr, column in values.items()})

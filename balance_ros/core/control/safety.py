@@ -40,8 +40,9 @@ fresh foot wrench, a command paired in time, a finite torque):
   (``foot wrench rejected``).
 * Stale joint states: no valid joint state for ``stale_periods`` control periods of ROS-clock
   time (checked at each timer tick, one per control period) → a fallback command every tick
-  (``joint states stale``): ``damping`` gives τ = −D v_last while the last valid velocity is
-  younger than ``damping_periods`` periods, then zero; ``zero`` gives zero torque.  Fallback
+  (``joint states stale``): ``damping`` gives τ = u_d − D v_last (u_d: the desired efforts in
+  use, e.g. the lateral knees' preload) while the last valid velocity is younger than
+  ``damping_periods`` periods, then u_d; ``zero`` gives zero torque.  Fallback
   torques are clipped with the stale foot load.  After a stale episode the next valid joint
   state is accepted whatever its stamp (a restarted simulator is followed).  Nothing is
   published before the first valid joint state.
@@ -112,10 +113,10 @@ class ControllerSettings(RobotSettings):
         0.5, "while a foot's wrench is stale, its clip assumes this fraction of its upright normal force "
              "(never more than its last valid one)")
     fallback: str = setting("damping", "command while joint states are stale: 'damping' or 'zero'")
-    damping: float = setting(20.0, "damping gain D (N m s/rad) of the fallback tau = -D v_last")
+    damping: float = setting(20.0, "damping gain D (N m s/rad) of the fallback tau = u_d - D v_last")
     damping_periods: int = setting(
         20, "the damping fallback uses the last valid velocity until it is this many control periods old "
-            "(wall time), then commands zero torque")
+            "(wall time), then commands the desired efforts u_d alone")
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -215,12 +216,15 @@ def guard_torque(tau: np.ndarray, effort_limit: np.ndarray) -> tuple[np.ndarray,
     return np.clip(tau, -effort_limit, effort_limit), True
 
 
-def fallback_torque(mode: str, damping: float, velocity: np.ndarray | None, bounds: np.ndarray) -> np.ndarray:
-    """Fallback command: −D v clipped to ±bounds for 'damping' with a velocity, else zeros."""
-    if mode != "damping" or velocity is None:
+def fallback_torque(mode: str, damping: float, efforts: np.ndarray, velocity: np.ndarray | None,
+                    bounds: np.ndarray) -> np.ndarray:
+    """Fallback command (nu,): for 'damping' the desired efforts u_d (nu,) − D v (without a
+    velocity: u_d alone), clipped to ±bounds; for 'zero' zeros."""
+    if mode != "damping":
         return np.zeros_like(bounds)
     with np.errstate(all="ignore"):
-        return np.clip(-damping * velocity, -bounds, bounds)
+        tau = efforts if velocity is None else efforts - damping * velocity
+        return np.clip(tau, -bounds, bounds)
 
 
 def match_efforts(names: Sequence[str], efforts: Sequence[float], expected_joints: Sequence[str]) -> np.ndarray:
@@ -370,7 +374,7 @@ class SafeController:
         self._last_stamp = None
         velocity = self._last_velocity if age < settings.damping_periods * settings.control_period else None
         bounds = self._bounds(self._stale_normals(np.ones(len(self._feet), dtype=bool)))
-        tau = fallback_torque(settings.fallback, settings.damping, velocity, bounds)
+        tau = fallback_torque(settings.fallback, settings.damping, self._efforts, velocity, bounds)
         problem = Problem(STALE, f"no valid joint state for {age:.3f} s: {settings.fallback} fallback",
                           error=True, values={"age": age, "fallback": settings.fallback})
         return self._publish(tau, [problem])

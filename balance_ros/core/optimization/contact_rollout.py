@@ -111,9 +111,10 @@ class ContactRolloutFactory:
         return (rotation @ ca.DM(np.array(placement.rotation)),
                 translation + rotation @ ca.DM(np.array(placement.translation)))
 
-    def accelerations(self, q: ca.SX, v: ca.SX, tau: ca.SX) -> tuple[ca.SX, dict[str, ca.SX]]:
-        """Accelerations (nv,) with every foot welded, and each foot's wrench (6,; foot frame)."""
-        mass, bias, _, _ = self._sym.mass_and_bias(q, v)
+    def welds(self, q: ca.SX, v: ca.SX) -> tuple[ca.SX, ca.SX, dict[str, tuple[int, np.ndarray]]]:
+        """Every foot's weld rows stacked: the Jacobian (n_λ × nv) of the foot twists (foot
+        frame), the wanted constraint acceleration (n_λ,) −K_p e − K_d J v − J̇ v (Baumgarte), and
+        each foot's (offset, rows) in the stack."""
         world = self._sym.world_transforms(q)
         jacobians, targets, slices = [], [], {}
         offset = 0
@@ -136,9 +137,15 @@ class ContactRolloutFactory:
             targets.append(wanted[rows.tolist()])
             slices[contact.name] = (offset, rows)
             offset += rows.size
-        jacobian = ca.vertcat(*jacobians)
+        return ca.vertcat(*jacobians), ca.vertcat(*targets), slices
+
+    def accelerations(self, q: ca.SX, v: ca.SX, tau: ca.SX) -> tuple[ca.SX, dict[str, ca.SX]]:
+        """Accelerations (nv,) with every foot welded, and each foot's wrench (6,; foot frame)."""
+        mass, bias, _, _ = self._sym.mass_and_bias(q, v)
+        jacobian, targets, slices = self.welds(q, v)
+        offset = jacobian.shape[0]
         kkt = ca.blockcat([[mass, -jacobian.T], [jacobian, ca.SX.zeros(offset, offset)]])
-        solution = ca.solve(kkt, ca.vertcat(tau - bias, *targets))
+        solution = ca.solve(kkt, ca.vertcat(tau - bias, targets))
         nv = self.robot.nv
         wrenches = {}
         for name, (start, rows) in slices.items():

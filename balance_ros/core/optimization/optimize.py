@@ -321,14 +321,76 @@ def optimize_series(
 
 def blend_recovers(problems: GainProblems, lower: TableEntry, upper: TableEntry,
                    kind: PushKind, settings: OptimizerSettings) -> bool:
-    """Whether the gains halfway between two entries of neighbouring heights recover the
-    halfway push (the scheduler interpolates linearly between rows)."""
-    height = 0.5 * (lower.height + upper.height)
+    """Whether the gains halfway between two neighbouring entries (heights or sizes) recover the
+    halfway push (the scheduler interpolates linearly between them): by the paper's criterion,
+    and by the physical one too where both entries meet it."""
+    push = Push(kind, 0.5 * (lower.size + upper.size), 0.5 * (lower.height + upper.height), lower.direction)
     desired = 0.5 * (lower.desired + upper.desired)
     desired_effort = 0.5 * (lower.u_desired + upper.u_desired)
-    problem = make_problem(problems, Push(kind, lower.size, height, lower.direction), desired, desired_effort,
-                           settings.constant_initial_states)
-    return problems.evaluate(problem, 0.5 * (lower.gains + upper.gains))[1].paper
+    problem = make_problem(problems, push, desired, desired_effort, settings.constant_initial_states)
+    verdict = problems.evaluate(problem, 0.5 * (lower.gains + upper.gains))[1]
+    return verdict.paper and (verdict.physical or not (lower.recovered_physical and upper.recovered_physical))
+
+
+def _reoptimised(problems: GainProblems, kind: PushKind, entry: TableEntry, seed: np.ndarray, bounds: np.ndarray,
+                 settings: OptimizerSettings, why: str) -> TableEntry:
+    """An entry optimised again for its own push from ``seed`` gains, its verdicts and note
+    (``why``) replaced, its flags kept."""
+    push = Push(kind, entry.size, entry.height, entry.direction)
+    problem = make_problem(problems, push, entry.desired, entry.u_desired, settings.constant_initial_states)
+    result = optimize_entry(problems, problem, seed, bounds, settings)
+    return replace(entry, gains=result.gains, cost=result.cost, converged=result.converged,
+                   recovered_paper=result.verdict.paper, recovered_physical=result.verdict.physical,
+                   note=f"{result.verdict.reason}; {why}")
+
+
+def repair_size_blends(
+    problems: GainProblems, kind: PushKind, rows: dict[float, list[TableEntry]], bounds: np.ndarray,
+    settings: OptimizerSettings, progress: Callable[[], None] = lambda: None,
+) -> dict[float, list[TableEntry]]:
+    """Make gains interpolated between neighbouring sizes recover (one direction's rows, by height).
+
+    Continuation restarts from an LQR seed where it stops recovering, so two neighbouring sizes
+    can lie in different basins whose halfway blend falls.  Where it does, the larger entry is
+    optimised again seeded with the smaller one's gains, and kept if it recovers by the same
+    criteria as before and both its size blends and its height blends still recover; otherwise
+    the smaller entry is marked ``blend_larger_recovers = False`` (lookups between those sizes
+    report the push as not recovering).  Every other entry is marked True: false marks only a
+    pair of recovering entries whose blend falls.
+    """
+    heights = sorted(rows)
+    rows = {h: list(entries) for h, entries in rows.items()}
+
+    def height_blends_recover(j: int, i: int, entry: TableEntry) -> bool:
+        pairs = []
+        if j > 0 and rows[heights[j - 1]][i].blend_above_recovers:
+            pairs.append((rows[heights[j - 1]][i], entry))
+        if j + 1 < len(heights) and entry.blend_above_recovers:
+            pairs.append((entry, rows[heights[j + 1]][i]))
+        return all(blend_recovers(problems, low, high, kind, settings) for low, high in pairs
+                   if low.recovered_paper and high.recovered_paper)
+
+    for j, height in enumerate(heights):
+        row = rows[height] = [replace(entry, blend_larger_recovers=True) for entry in rows[height]]
+        for i in range(len(row) - 1):
+            progress()
+            small, large = row[i], row[i + 1]
+            if not (small.recovered_paper and large.recovered_paper):
+                continue
+            if blend_recovers(problems, small, large, kind, settings):
+                continue
+            repaired = _reoptimised(problems, kind, large, small.gains, bounds, settings,
+                                    f"re-optimised from the {small.size:g} entry so that gains between the sizes recover")
+            kept = (repaired.recovered_paper and (repaired.recovered_physical or not large.recovered_physical)
+                    and blend_recovers(problems, small, repaired, kind, settings)
+                    and (i + 2 >= len(row) or not row[i + 2].recovered_paper
+                         or blend_recovers(problems, repaired, row[i + 2], kind, settings))
+                    and height_blends_recover(j, i + 1, repaired))
+            if kept:
+                row[i + 1] = repaired
+            else:
+                row[i] = replace(small, blend_larger_recovers=False)
+    return rows
 
 
 def repair_height_blends(
@@ -343,10 +405,10 @@ def repair_height_blends(
     and its blend does too (rows are taken from the head down, so an entry is only changed
     before it becomes the upper end of a pair).  Where that fails the lower entry is marked
     ``blend_above_recovers = False``, so lookups between those rows report the push as not
-    recovering.
+    recovering; every other entry is marked True.
     """
     heights = sorted(rows)
-    rows = {h: list(entries) for h, entries in rows.items()}
+    rows = {h: [replace(entry, blend_above_recovers=True) for entry in entries] for h, entries in rows.items()}
     for below, above in reversed(list(zip(heights, heights[1:]))):  # from the head down
         for i, (low, high) in enumerate(zip(rows[below], rows[above])):
             progress()
@@ -354,15 +416,9 @@ def repair_height_blends(
                 continue
             if blend_recovers(problems, low, high, kind, settings):
                 continue
-            push = Push(kind, low.size, low.height, low.direction)
-            problem = make_problem(problems, push, low.desired, low.u_desired, settings.constant_initial_states)
-            result = optimize_entry(problems, problem, high.gains, bounds, settings)
-            repaired = TableEntry(
-                low.size, low.height, low.direction, result.gains, low.desired, result.cost,
-                result.converged, result.verdict.paper, result.verdict.physical,
-                f"{result.verdict.reason}; re-optimised from the {high.height:g} m entry so that "
-                f"gains between the rows recover", u_desired=low.u_desired)
-            if result.verdict.paper and blend_recovers(problems, repaired, high, kind, settings):
+            repaired = _reoptimised(problems, kind, low, high.gains, bounds, settings,
+                                    f"re-optimised from the {high.height:g} m entry so that gains between the rows recover")
+            if repaired.recovered_paper and blend_recovers(problems, repaired, high, kind, settings):
                 rows[below][i] = repaired
             else:
                 rows[below][i] = replace(low, blend_above_recovers=False)
