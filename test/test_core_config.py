@@ -90,6 +90,8 @@ EDITS: dict[str, tuple[Callable[[dict], None], str]] = {
     'long-torque-weight': (_edit(('rollout', 'torque_weight'), [0.02, 0.02, 0.02]), 'weights'),
     'no-tables': (_edit(('tables',), []), 'tables'),
     'zero-workers': (_edit(('workers',), 0), 'workers'),
+    'unknown-solver': (_edit(('optimizer', 'solver'), 'ipopt'), 'optimizer: solver'),
+    'solver-not-a-name': (_edit(('optimizer', 'solver'), ['snopt']), 'solver'),
 }
 
 
@@ -113,6 +115,16 @@ def test_unedited_copy_loads(tmp_path: Path, base_doc: dict[str, Any]) -> None:
     path.write_text(yaml.safe_dump(base_doc))
     config = load_optimize_config(path)
     assert config.table(PushKind.IMPULSE).output == (tmp_path / '../gain_tables/sagittal_impulse.json').resolve()
+
+
+def test_solver_choice(tmp_path: Path, base_doc: dict[str, Any]) -> None:
+    """The inner solver defaults to SLSQP and SNOPT can be chosen."""
+    path = tmp_path / 'snopt.yaml'
+    path.write_text(yaml.safe_dump(base_doc))
+    assert load_optimize_config(path).optimizer.solver == 'slsqp'
+    base_doc['optimizer']['solver'] = 'snopt'
+    path.write_text(yaml.safe_dump(base_doc))
+    assert load_optimize_config(path).optimizer.solver == 'snopt'
 
 
 def test_range_axis(tmp_path: Path, base_doc: dict[str, Any]) -> None:

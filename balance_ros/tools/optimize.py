@@ -1,7 +1,8 @@
 """balance-optimize: regenerate gain tables from a config file (``config/optimize_*.yaml``).
 
 Each table row (a push kind, height and direction) is one continuation over push sizes;
-rows run in parallel worker processes, with one progress bar over all entries.
+rows run in parallel on Dask distributed (a local cluster, or ``--scheduler`` for an existing one),
+with one progress bar over all entries.
 """
 
 from __future__ import annotations
@@ -9,6 +10,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import functools
+import importlib.metadata
 import platform
 import sys
 import time
@@ -29,8 +31,9 @@ from balance_ros.core.model.robot import file_checksum
 from balance_ros.core.optimization.optimize import (GainProblems, gain_bounds, optimize_series, repair_height_blends,
                                                     repair_size_blends)
 from balance_ros.core.model.push import IMPULSE_DURATION, Push, PushKind
-from balance_ros.tools.parallel import run_in_workers
+from balance_ros.tools.parallel import SCHEDULER_HELP, check_scheduler, run_in_workers
 
+SOLVER_NAMES = {"slsqp": "SLSQP (SciPy)", "snopt": "SNOPT (Drake)"}
 BOUND_REASON = (
     "|K| <= gain_bound_factor x the upright LQR's largest gain of the same torque row and "
     "block (positions or velocities): at a 100 Hz loop higher gains turn encoder and "
@@ -112,8 +115,10 @@ def _row(config_path: str, kind: str, height: float, direction: float, impulse_t
     )
 
 
-def build_table(config: OptimizeConfig, kind: PushKind, workers: int, impulse_table: Path | None) -> GainTable:
-    """Optimise every row of one table (not yet saved).
+def build_table(config: OptimizeConfig, kind: PushKind, workers: int, impulse_table: Path | None,
+                scheduler: str | None = None) -> GainTable:
+    """Optimise every row of one table (not yet saved), one job per row (see :func:`run_in_workers`
+    for ``workers`` and ``scheduler``).
 
     A constant table is optimised after the impulse table it starts from
     (``impulse_table``: see ``OptimizerSettings.onset_prefix``).
@@ -126,7 +131,7 @@ def build_table(config: OptimizeConfig, kind: PushKind, workers: int, impulse_ta
     started = time.perf_counter()
     results = run_in_workers(
         _row, {(spec.kind, h, d): (str(config.path), spec.kind.value, h, d, onset) for spec, h, d in rows},
-        workers, total, "optimising gains", "entry")
+        workers, total, "optimising gains", "entry", scheduler)
     _mirror_rows(config, specs[0], results)
     return _finish(config, specs[0], results, time.perf_counter() - started, onset)
 
@@ -153,6 +158,14 @@ def _finish(config: OptimizeConfig, spec: TableSpec, results: dict[tuple[PushKin
     return _assemble(config, spec, results, seconds + time.perf_counter() - started, onset)
 
 
+def _versions(solver: str) -> dict[str, str]:
+    """Versions of the libraries a build's figures depend on (Drake's too when SNOPT optimised)."""
+    versions = {"casadi": casadi.__version__, "pinocchio": pinocchio.__version__, "scipy": scipy.__version__}
+    if solver == "snopt":
+        versions["drake"] = importlib.metadata.version("drake")
+    return versions
+
+
 def rows_of(table: GainTable) -> dict[tuple[PushKind, float, float], list[TableEntry]]:
     """A table's entries by row (kind, height, direction), sizes ascending."""
     rows: dict[tuple[PushKind, float, float], list[TableEntry]] = {}
@@ -175,11 +188,12 @@ def _assemble(
         "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "build_seconds": round(seconds, 1),
         "machine": platform.platform(),
-        "versions": {"casadi": casadi.__version__, "pinocchio": pinocchio.__version__, "scipy": scipy.__version__},
+        "versions": _versions(config.optimizer.solver),
         "rollout": dataclasses.asdict(config.rollout),
         "model_file": None if config.model_file is None else Path(config.model_file).name,
         "optimizer": dataclasses.asdict(config.optimizer),
-        "method": "trust-region-safeguarded SLSQP on K / bound with exact CasADi gradients; "
+        "method": f"trust-region-safeguarded {SOLVER_NAMES[config.optimizer.solver]} on K / bound with exact "
+                  "CasADi gradients; "
                   "continuation over size; LQR seeds at the equilibrium where continuation does not recover"
                   + ("" if config.model_file is None else
                      "; rollouts with every foot welded, penalising what a unilateral foot could not do; "
@@ -216,13 +230,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("config", type=Path, help="optimisation config, e.g. config/optimize_sagittal.yaml")
     parser.add_argument("--kind", choices=[k.value for k in PushKind], action="append",
                         help="build only this table (repeatable; default: all configured)")
-    parser.add_argument("--workers", type=int, help="worker processes (default: the config's)")
+    engine = parser.add_mutually_exclusive_group()
+    engine.add_argument("--workers", type=int,
+                        help="local Dask worker processes (default: the config's; 0: no Dask, in this process)")
+    engine.add_argument("--scheduler", metavar="tcp://HOST:PORT", help=SCHEDULER_HELP)
     parser.add_argument("--output-dir", type=Path, help="write tables here instead of the config's paths")
     parser.add_argument("--from-tables", type=Path, metavar="DIR",
                         help="skip the per-push optimisation: take the entries of the tables in DIR (made "
                              "with this config) and run only the final pass between rows")
     args = parser.parse_args(argv)
     try:
+        if args.scheduler is not None:
+            check_scheduler(args.scheduler)
         config = load_optimize_config(args.config)
         kinds = [PushKind(k) for k in args.kind] if args.kind else [s.kind for s in config.tables]
         outputs = {spec.kind: spec.output for spec in config.tables}
@@ -239,7 +258,8 @@ def main(argv: list[str] | None = None) -> int:
                 table = _finish(config, config.table(kind), rows_of(done), float(done.provenance["build_seconds"]),
                                 None if onset is None else str(impulse))
             else:
-                table = build_table(config, kind, args.workers or config.workers, impulse)
+                table = build_table(config, kind, config.workers if args.workers is None else args.workers,
+                                    impulse, args.scheduler)
             output = outputs[kind]
             table.save(output)
             recovered = sum(e.recovered_paper for e in table.entries)

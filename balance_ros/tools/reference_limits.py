@@ -1,7 +1,7 @@
 """balance-reference-limits: the largest lateral pushes ANY controller within the limits recovers from.
 
     balance-reference-limits MODEL [--output FILE] [--step S] [--horizon H] [--seed-step S] [--refine-step S | --no-refine]
-                             [--refine-cases CASE ...] [--check-horizon H] [--workers N] [--cases CASE ...]
+                             [--refine-cases CASE ...] [--check-horizon H] [--workers N | --scheduler ADDR] [--cases CASE ...]
 
 For each case (head impulses and constant pushes to the left and right) and criterion
 (``physical``: feet flat with every physical-foot condition; ``paper_bound``: feet bolted, an
@@ -29,7 +29,7 @@ from typing import Any
 from balance_ros.core.errors import BalanceError
 from balance_ros.core.model.contact_robot import load_robot
 from balance_ros.core.optimization import reference_limit as rl
-from balance_ros.tools.parallel import run_in_workers
+from balance_ros.tools.parallel import SCHEDULER_HELP, check_scheduler, run_in_workers
 
 PROG = "balance-reference-limits"
 
@@ -63,7 +63,10 @@ def main(argv: list[str] | None = None) -> int:
                         help="cases of the refinement check (default: every case computed)")
     parser.add_argument("--check-horizon", type=float, metavar="H",
                         help="also check the refinement cases with this longer horizon (s)")
-    parser.add_argument("--workers", type=int, help="worker processes, one case each (default: one per core)")
+    engine = parser.add_mutually_exclusive_group()
+    engine.add_argument("--workers", type=int,
+                        help="local Dask worker processes, one case each (default: one per core; 0: in this process)")
+    engine.add_argument("--scheduler", metavar="tcp://HOST:PORT", help=SCHEDULER_HELP)
     parser.add_argument("--cases", nargs="+", metavar="CASE", default=list(rl.CASES),
                         help=f"cases to compute (default: all of {', '.join(rl.CASES)})")
     args = parser.parse_args(argv)
@@ -84,8 +87,10 @@ def run(args: argparse.Namespace, argv: list[str]) -> int:
     robot = load_robot(args.model)
     settings = rl.ReferenceSettings(step=args.step, horizon=args.horizon, seed_step=args.seed_step or None)
     settings.validate()
-    if args.workers is not None and args.workers < 1:
-        raise rl.ConfigError(f"--workers must be at least 1, not {args.workers}")
+    if args.workers is not None and args.workers < 0:
+        raise rl.ConfigError(f"--workers must be at least 0, not {args.workers}")
+    if args.scheduler is not None:
+        check_scheduler(args.scheduler)
     refine_step = None if args.no_refine else (args.refine_step or args.step / 2)
     refined_settings = None
     if refine_step is not None:
@@ -108,8 +113,8 @@ def run(args: argparse.Namespace, argv: list[str]) -> int:
                    longer if case in check_cases else None, case) for case in args.cases}
     estimate = sum(4 * len(rl.CRITERIA) * (2 if settings.seed_step else 1) for _ in args.cases)
     estimate += 4 * len(rl.CRITERIA) * len(check_cases) * ((refined_settings is not None) + (longer is not None))
-    workers = args.workers or min(len(jobs), os.cpu_count() or 1)
-    outcomes = run_in_workers(_case_job, jobs, workers, estimate, "reference limits", "solve")
+    workers = min(len(jobs), os.cpu_count() or 1) if args.workers is None else args.workers
+    outcomes = run_in_workers(_case_job, jobs, workers, estimate, "reference limits", "solve", args.scheduler)
     cases = [outcomes[case] for case in args.cases]
     result = rl.merge_runs(run for run, _, _ in cases)
     refinement = rl.merge_checks(check for _, check, _ in cases)

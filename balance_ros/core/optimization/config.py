@@ -6,6 +6,7 @@ errors name the file and the field.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -84,7 +85,7 @@ def _settings(cls: type, raw: Any, where: str) -> Any:
         values[name] = None if value is None and optional else _coerce(known[name].default, value, f"{where}.{name}")
     try:
         return cls(**values)
-    except TypeError as exc:
+    except (TypeError, ConfigError) as exc:
         raise ConfigError(f"{where}: {exc}") from exc
 
 
@@ -193,7 +194,7 @@ def load_optimize_config(path: str | Path) -> OptimizeConfig:
             _axis(raw.get("heights"), f"{where}.heights", head),
             _axis(raw.get("directions"), f"{where}.directions", head),
         ))
-    workers = doc.get("workers", 2)
+    workers = doc.get("workers", os.cpu_count() or 1)
     if not isinstance(workers, int) or workers < 1:
         raise ConfigError(f"{path}: workers must be a positive integer")
     return OptimizeConfig(path, urdf, push_frame, rollout, optimizer, tuple(tables), workers, model_file)

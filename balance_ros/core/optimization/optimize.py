@@ -12,7 +12,9 @@ land on falls whose chaotic post-fall cost sends it elsewhere); the trust region
 continuation on the basin up to ~48 N.  The foot penalty weight is kept small (config): after
 a fall its terms reach ~1e6 and swamped the cost, stopping continuation at 35 N.  Each push size is seeded with the previous size's
 optimum and pulled towards it by a small smoothness term, so a table's gains are smooth
-curves in push size instead of a scatter of nearly-equal local minima.
+curves in push size instead of a scatter of nearly-equal local minima.  The inner solver of
+each trust-region burst is SciPy's SLSQP or SNOPT (Drake's ``SnoptSolver``, the paper's
+optimiser), on the same objective, gradient and box (``OptimizerSettings.solver``).
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ import casadi as ca
 import numpy as np
 import scipy.optimize
 
+from balance_ros.core.errors import ConfigError
 from balance_ros.core.optimization.equilibrium import equilibrium
 from balance_ros.core.optimization.evaluation import Verdict, judge
 from balance_ros.core.control.gain_table import TableEntry
@@ -120,9 +123,69 @@ class FixedBaseProblems:
         return total, worst
 
 
+Objective = Callable[[np.ndarray], tuple[float, np.ndarray]]
+"""Scaled gains θ (n,) -> (objective, gradient (n,))."""
+
+
+@dataclass(frozen=True)
+class Burst:
+    """One inner solve within a trust box: the point reached and how the solver ended."""
+
+    x: np.ndarray
+    iterations: int
+    success: bool
+    message: str
+
+
+def slsqp_burst(fun: Objective, start: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+                iterations: int, tolerance: float) -> Burst:
+    """SciPy SLSQP from ``start`` (n,) within the box [lower, upper] (n,); ``iterations``: its maxiter."""
+    result = scipy.optimize.minimize(fun, start, jac=True, method="SLSQP", bounds=list(zip(lower, upper)),
+                                     options={"maxiter": iterations, "ftol": tolerance})
+    return Burst(result.x, int(result.nit), bool(result.success), str(result.message))
+
+
+def snopt_burst(fun: Objective, start: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+                iterations: int, tolerance: float) -> Burst:
+    """SNOPT (Drake's ``SnoptSolver``) from ``start`` (n,) within the box [lower, upper] (n,).
+
+    ``iterations`` is its major iterations limit and ``tolerance`` its major optimality
+    tolerance; the gradient is ``fun``'s, passed to SNOPT through Drake's autodiff type.
+    ``Burst.iterations`` counts objective evaluations (SNOPT does not report its iterations).
+    """
+    from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, ExtractValue
+    from pydrake.solvers import MathematicalProgram, SnoptSolver
+
+    evaluations = 0
+
+    def cost(x: np.ndarray) -> float | AutoDiffXd:
+        nonlocal evaluations
+        evaluations += 1
+        if x.dtype != object:
+            return fun(x)[0]
+        value, grad = fun(ExtractValue(x).ravel())
+        return AutoDiffXd(value, grad @ ExtractGradient(x))
+
+    program = MathematicalProgram()
+    theta = program.NewContinuousVariables(start.size, "theta")
+    program.AddCost(cost, theta)
+    program.AddBoundingBoxConstraint(lower, upper, theta)
+    solver = SnoptSolver()
+    program.SetSolverOption(solver.solver_id(), "Major iterations limit", iterations)
+    program.SetSolverOption(solver.solver_id(), "Major optimality tolerance", tolerance)
+    program.SetSolverOption(solver.solver_id(), "Verify level", -1)
+    result = solver.Solve(program, np.clip(start, lower, upper), None)
+    info = result.get_solver_details().info
+    return Burst(np.clip(result.GetSolution(theta), lower, upper), evaluations, bool(result.is_success()),
+                 f"SNOPT info {info}: {result.get_solution_result().name}")
+
+
+SOLVERS: dict[str, Callable[..., Burst]] = {"slsqp": slsqp_burst, "snopt": snopt_burst}
+
+
 @dataclass(frozen=True)
 class OptimizerSettings:
-    """How gains are optimised and bounded."""
+    """How gains are optimised and bounded (``solver``: the inner solver, a key of :data:`SOLVERS`)."""
 
     gain_bound_factor: float = 10.0
     smoothness_weight: float = 1.0e-3
@@ -137,6 +200,11 @@ class OptimizerSettings:
     constant_initial_states: int = 5
     seed_torque_scales: tuple[tuple[float, ...], ...] = ()
     onset_prefix: float = 0.0
+    solver: str = "slsqp"
+
+    def __post_init__(self) -> None:
+        if self.solver not in SOLVERS:
+            raise ConfigError(f"solver must be one of {sorted(SOLVERS)}, not {self.solver!r}")
 
 
 @dataclass(frozen=True)
@@ -198,7 +266,7 @@ def optimize_entry(
     problems: GainProblems, problem: Problem, seed: np.ndarray, bounds: np.ndarray,
     settings: OptimizerSettings,
 ) -> EntryResult:
-    """Safeguarded SLSQP on K/bounds from ``seed``, regularised towards it.
+    """Safeguarded SLSQP (or SNOPT: ``settings.solver``) on K/bounds from ``seed``, regularised towards it.
 
     Plain SLSQP on this objective often jumps out of the set of recovering gains: the torque
     clip and falls make the cost non-smooth, and one long quasi-Newton step lands where the
@@ -228,15 +296,13 @@ def optimize_entry(
         cost, verdict = problems.evaluate(problem, theta.reshape(bounds.shape) * bounds)
         return (verdict.paper, verdict.physical, -fun(theta)[0]), cost, verdict
 
+    burst = SOLVERS[settings.solver]
     theta, (key, cost, verdict) = theta_seed, rank(theta_seed)
     radius, iterations, converged, message = settings.trust_radius, 0, False, "trust region shrank"
     for _ in range(settings.trust_rounds):
-        box = list(zip(np.maximum(-1.0, theta - radius), np.minimum(1.0, theta + radius)))
-        result = scipy.optimize.minimize(
-            fun, theta, jac=True, method="SLSQP", bounds=box,
-            options={"maxiter": settings.max_iterations, "ftol": settings.tolerance},
-        )
-        iterations += int(result.nit)
+        result = burst(fun, theta, np.maximum(-1.0, theta - radius), np.minimum(1.0, theta + radius),
+                       settings.max_iterations, settings.tolerance)
+        iterations += result.iterations
         candidate = rank(result.x)
         if candidate[0] > key:
             gain = candidate[0][2] - key[2]
