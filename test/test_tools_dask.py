@@ -39,8 +39,8 @@ def _flat(entry: Any) -> tuple:
 def test_two_worker_cluster_matches_in_process(tiny_config: Path) -> None:
     """Gains, desired states, costs and every flag are identical with 2 Dask workers and with none."""
     config = load_optimize_config(tiny_config)
-    local = optimize.build_table(config, PushKind.IMPULSE, 0, None)
-    dask = optimize.build_table(config, PushKind.IMPULSE, 2, None)
+    local = optimize.build_tables(config, [PushKind.IMPULSE], 0, None)[PushKind.IMPULSE]
+    dask = optimize.build_tables(config, [PushKind.IMPULSE], 2, None)[PushKind.IMPULSE]
     assert len(local.entries) == len(dask.entries) == 4
     assert any(e.cost > 0 for e in local.entries)   # something was optimised
     for a, b in zip(local.entries, dask.entries):

@@ -21,7 +21,6 @@ import casadi
 import numpy as np
 import pinocchio
 import scipy
-from tqdm import tqdm
 
 from balance_ros.core.optimization.config import OptimizeConfig, TableSpec, load_optimize_config
 from balance_ros.core.errors import BalanceError
@@ -115,47 +114,79 @@ def _row(config_path: str, kind: str, height: float, direction: float, impulse_t
     )
 
 
-def build_table(config: OptimizeConfig, kind: PushKind, workers: int, impulse_table: Path | None,
-                scheduler: str | None = None) -> GainTable:
-    """Optimise every row of one table (not yet saved), one job per row (see :func:`run_in_workers`
-    for ``workers`` and ``scheduler``).
+def _onset(config: OptimizeConfig, kind: PushKind, impulse_table: Path | None) -> str | None:
+    """The impulse table a constant table's rows start from (``OptimizerSettings.onset_prefix``), if any."""
+    if kind is PushKind.CONSTANT and config.optimizer.onset_prefix > 0 and impulse_table is not None:
+        return str(impulse_table)
+    return None
 
-    A constant table is optimised after the impulse table it starts from
-    (``impulse_table``: see ``OptimizerSettings.onset_prefix``).
+
+def build_tables(config: OptimizeConfig, kinds: list[PushKind], workers: int, impulse_table: Path | None,
+                 scheduler: str | None = None) -> dict[PushKind, GainTable]:
+    """Optimise every row of the tables of ``kinds`` (not yet saved): one job per row, the rows of
+    all the tables at once (constant rows, then the highest pushes, first: the longest jobs start
+    first), then the last pass, one job per table and direction (see :func:`run_in_workers` for
+    ``workers`` and ``scheduler``).  Each table records the wall time of the whole build.
+
+    A constant table that starts from the impulse table (``impulse_table``: see
+    ``OptimizerSettings.onset_prefix``) must be built in a later call than that table.
     """
-    specs = [config.table(kind)]
-    onset = str(impulse_table) if kind is PushKind.CONSTANT and config.optimizer.onset_prefix > 0 else None
-    mirrored = _mirrored(config, specs[0])
-    rows = [(spec, h, d) for spec in specs for h in spec.heights for d in spec.directions if (h, d) not in mirrored]
-    total = sum(len(spec.sizes) for spec, _, _ in rows)
     started = time.perf_counter()
+    specs = [config.table(kind) for kind in kinds]
+    onsets = {spec.kind: _onset(config, spec.kind, impulse_table) for spec in specs}
+    rows = sorted(((spec, h, d) for spec in specs for h in spec.heights for d in spec.directions
+                   if (h, d) not in _mirrored(config, spec)),
+                  key=lambda row: (row[0].kind is PushKind.IMPULSE, -row[1]))
+    total = sum(len(spec.sizes) for spec, _, _ in rows)
     results = run_in_workers(
-        _row, {(spec.kind, h, d): (str(config.path), spec.kind.value, h, d, onset) for spec, h, d in rows},
+        _row, {(spec.kind, h, d): (str(config.path), spec.kind.value, h, d, onsets[spec.kind]) for spec, h, d in rows},
         workers, total, "optimising gains", "entry", scheduler)
-    _mirror_rows(config, specs[0], results)
-    return _finish(config, specs[0], results, time.perf_counter() - started, onset)
+    for spec in specs:
+        _mirror_rows(config, spec, results)
+    return _finish(config, specs, results, time.perf_counter() - started, onsets, workers, scheduler)
 
 
-def _finish(config: OptimizeConfig, spec: TableSpec, results: dict[tuple[PushKind, float, float], list[TableEntry]],
-            seconds: float, onset: str | None) -> GainTable:
-    """The last pass (gains between neighbouring rows, then sizes, must recover), then the table.
+def _repair(config_path: str, kind: str, rows: dict[float, list[TableEntry]],
+            ticks: object) -> dict[float, list[TableEntry]]:
+    """One direction's rows (by height) with the gains between rows, then sizes, made to recover."""
+    config, problems, _, bounds = _setup(config_path)
+    push_kind = PushKind(kind)
+
+    def tick() -> None:
+        ticks.put((1, None))
+
+    rows = repair_height_blends(problems, push_kind, rows, bounds, config.optimizer, tick)
+    return repair_size_blends(problems, push_kind, rows, bounds, config.optimizer, tick)
+
+
+def _finish(config: OptimizeConfig, specs: list[TableSpec],
+            results: dict[tuple[PushKind, float, float], list[TableEntry]], seconds: float,
+            onsets: dict[PushKind, str | None], workers: int, scheduler: str | None) -> dict[PushKind, GainTable]:
+    """The last pass (gains between neighbouring rows, then sizes, must recover), then the tables
+    (``seconds``: the build's time so far).
 
     Mirrored directions are not checked again: they are the mirror images of checked rows.
     """
-    _, problems, _, bounds = _setup(str(config.path))
     started = time.perf_counter()
-    mirrored = _mirrored(config, spec)
-    directions = [d for d in spec.directions if not all((h, d) in mirrored for h in spec.heights)]
-    pairs = len(spec.sizes) * (len(spec.heights) - 1) + (len(spec.sizes) - 1) * len(spec.heights)
-    with tqdm(total=pairs * len(directions), unit="pair", desc="checking gains between rows and sizes",
-              file=sys.stderr) as bar:
-        for direction in directions:
-            rows = {h: results[(spec.kind, h, direction)] for h in spec.heights}
-            rows = repair_height_blends(problems, spec.kind, rows, bounds, config.optimizer, bar.update)
-            rows = repair_size_blends(problems, spec.kind, rows, bounds, config.optimizer, bar.update)
-            results.update({(spec.kind, h, direction): entries for h, entries in rows.items()})
-    _mirror_rows(config, spec, results)
-    return _assemble(config, spec, results, seconds + time.perf_counter() - started, onset)
+    jobs, total = {}, 0
+    for spec in specs:
+        mirrored = _mirrored(config, spec)
+        pairs = len(spec.sizes) * (len(spec.heights) - 1) + (len(spec.sizes) - 1) * len(spec.heights)
+        for direction in spec.directions:
+            if not all((h, direction) in mirrored for h in spec.heights):
+                jobs[(spec.kind, direction)] = (str(config.path), spec.kind.value,
+                                                {h: results[(spec.kind, h, direction)] for h in spec.heights})
+                total += pairs
+    repaired = run_in_workers(_repair, jobs, workers, total, "checking gains between rows and sizes", "pair",
+                              scheduler)
+    for (kind, direction), rows in repaired.items():
+        results.update({(kind, h, direction): entries for h, entries in rows.items()})
+    seconds += time.perf_counter() - started
+    tables = {}
+    for spec in specs:
+        _mirror_rows(config, spec, results)
+        tables[spec.kind] = _assemble(config, spec, results, seconds, onsets[spec.kind])
+    return tables
 
 
 def _versions(solver: str) -> dict[str, str]:
@@ -248,23 +279,30 @@ def main(argv: list[str] | None = None) -> int:
         if args.output_dir:
             args.output_dir.mkdir(parents=True, exist_ok=True)
             outputs = {kind: args.output_dir / path.name for kind, path in outputs.items()}
-        for kind in sorted(kinds, key=lambda k: k is PushKind.CONSTANT):  # impulses first
+        workers = config.workers if args.workers is None else args.workers
+        stages = [kinds]
+        if PushKind.IMPULSE in kinds and PushKind.CONSTANT in kinds and config.optimizer.onset_prefix > 0:
+            stages = [[PushKind.IMPULSE], [PushKind.CONSTANT]]  # the constant rows start from the impulse table
+        for stage in stages:
             impulse = outputs.get(PushKind.IMPULSE)
-            if kind is PushKind.CONSTANT and impulse is not None and not impulse.is_file():
+            if PushKind.CONSTANT in stage and impulse is not None and not impulse.is_file():
                 impulse = config.table(PushKind.IMPULSE).output
             if args.from_tables:
-                done = load_table(args.from_tables / outputs[kind].name, config.load_model())
-                onset = done.provenance.get("onset_table")
-                table = _finish(config, config.table(kind), rows_of(done), float(done.provenance["build_seconds"]),
-                                None if onset is None else str(impulse))
+                tables = {}
+                for kind in stage:
+                    done = load_table(args.from_tables / outputs[kind].name, config.load_model())
+                    onset = None if done.provenance.get("onset_table") is None else impulse
+                    tables.update(_finish(config, [config.table(kind)], rows_of(done),
+                                          float(done.provenance["build_seconds"]),
+                                          {kind: _onset(config, kind, onset)}, workers, args.scheduler))
             else:
-                table = build_table(config, kind, config.workers if args.workers is None else args.workers,
-                                    impulse, args.scheduler)
-            output = outputs[kind]
-            table.save(output)
-            recovered = sum(e.recovered_paper for e in table.entries)
-            print(f"{output}: {len(table.entries)} entries, {recovered} recover (paper criterion), "
-                  f"built in {table.provenance['build_seconds']} s")
+                tables = build_tables(config, stage, workers, impulse, args.scheduler)
+            for kind in sorted(tables, key=lambda k: k is PushKind.CONSTANT):
+                table, output = tables[kind], outputs[kind]
+                table.save(output)
+                recovered = sum(e.recovered_paper for e in table.entries)
+                print(f"{output}: {len(table.entries)} entries, {recovered} recover (paper criterion), "
+                      f"built in {table.provenance['build_seconds']} s")
     except BalanceError as exc:
         print(f"balance-optimize: {exc}", file=sys.stderr)
         return 2

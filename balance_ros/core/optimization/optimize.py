@@ -185,7 +185,8 @@ SOLVERS: dict[str, Callable[..., Burst]] = {"slsqp": slsqp_burst, "snopt": snopt
 
 @dataclass(frozen=True)
 class OptimizerSettings:
-    """How gains are optimised and bounded (``solver``: the inner solver, a key of :data:`SOLVERS`)."""
+    """How gains are optimised and bounded (``solver``: the inner solver, a key of :data:`SOLVERS`;
+    ``optimise_beyond_fall``: see :func:`optimize_series`)."""
 
     gain_bound_factor: float = 10.0
     smoothness_weight: float = 1.0e-3
@@ -201,6 +202,7 @@ class OptimizerSettings:
     seed_torque_scales: tuple[tuple[float, ...], ...] = ()
     onset_prefix: float = 0.0
     solver: str = "slsqp"
+    optimise_beyond_fall: bool = False
 
     def __post_init__(self) -> None:
         if self.solver not in SOLVERS:
@@ -339,8 +341,10 @@ def optimize_series(
 
     Each size starts from the previous size's optimum; where that does not recover, the LQR
     seeds at the push's equilibrium are tried too and the best recovering result is kept.
-    Past two sizes in a row that nothing recovers (the fall boundary) only the continuation
-    seed is tried, so the entries beyond the boundary stay cheap.
+    Past two sizes in a row that nothing recovers (the fall boundary) the continuation seed
+    (the last recovering gains) is only evaluated, and optimised from only where it recovers
+    by the paper's criterion; ``settings.optimise_beyond_fall`` optimises from it anyway (the
+    builds before 2026-12: about 70 % of a constant table's time went into optimising falls).
     Size 0 gets the smallest optimised push's gains: with nothing to recover from its cost
     is zero for any gains, and for small pushes the optimum does not depend on the size.
     """
@@ -358,6 +362,15 @@ def optimize_series(
         if kind is PushKind.CONSTANT and onset_gains is not None:
             onset = (onset_gains(push), settings.onset_prefix)
         problem = make_problem(problems, push, desired, desired_effort, settings.constant_initial_states, onset)
+        if failures >= 2 and previous is not None and not settings.optimise_beyond_fall:
+            cost, verdict = problems.evaluate(problem, previous)
+            if not verdict.paper:
+                entries.append(TableEntry(size, height, direction, previous, desired, cost, False, False, False,
+                                          f"{verdict.reason}; beyond the fall boundary: the last recovering "
+                                          "gains, not optimised", u_desired=desired_effort))
+                failures += 1
+                progress()
+                continue
         seeds = lqr_seeds(problems, push, settings)
         best = optimize_entry(problems, problem, seeds[0] if previous is None else previous, bounds, settings)
         if not best.verdict.physical and failures < 2:
