@@ -90,3 +90,17 @@ def test_unreachable_scheduler(tiny_config: Path, capsys: pytest.CaptureFixture[
     assert optimize.main([str(tiny_config), '--scheduler', 'tcp://127.0.0.1:9']) == 2
     err = [line for line in capsys.readouterr().err.splitlines() if line.startswith('balance-optimize')]
     assert len(err) == 1 and 'tcp://127.0.0.1:9' in err[0]
+
+
+def test_existing_scheduler(tiny_config: Path) -> None:
+    """--scheduler: jobs run on an existing cluster (here a local one started by the test) with the
+    in-process results, and the bar receives every tick."""
+    from distributed import LocalCluster
+
+    job = {'row': (str(tiny_config), 'impulse', 1.4918, 0.0, None)}
+    local = run_in_workers(optimize._row, job, 0, 2, 'test', 'entry')['row']
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        remote = run_in_workers(optimize._row, job, 0, 2, 'test', 'entry', cluster.scheduler_address)['row']
+    assert [e.size for e in remote] == [4.0, 8.0]
+    for a, b in zip(local, remote):
+        assert _flat(a) == _flat(b) and np.array_equal(a.gains, b.gains)

@@ -4,8 +4,8 @@ Each job is ``function(*args, ticks)``; it reports progress by putting ``(advanc
 ``ticks`` (``advance`` ticks of the bar, ``label`` its postfix or None).  Jobs run on a
 ``distributed.LocalCluster`` of ``workers`` processes with one thread each (workers are spawned:
 CasADi and Pinocchio objects are built inside them, never inherited), on an existing cluster
-(``scheduler``: ``tcp://HOST:PORT``; its workers need balance_ros installed and the same paths),
-or, with ``workers=0``, one after the other in this process.  On a cluster ``ticks`` is a
+(``scheduler``: ``tcp://HOST:PORT``; its scheduler and workers need balance_ros installed, the
+workers the same paths), or, with ``workers=0``, one after the other in this process.  On a cluster ticks go through a
 ``distributed.Queue`` the bar drains as the futures complete.  Every job runs with one BLAS
 thread wherever it runs: OpenBLAS's results change in the last bits with its thread count, and
 this way a cluster's results are bit for bit the in-process ones.
@@ -64,6 +64,26 @@ class _BarTicks:
         _advance(self.bar, *tick)
 
 
+class _QueueTicks:
+    """The ``ticks`` of cluster jobs: a put goes to the ``distributed.Queue`` of that name.
+
+    Only the name travels with the job (a Queue object in a job's arguments is unpickled by the
+    scheduler too, which deadlocks a scheduler running in the submitting process); the queue is
+    opened on the worker at the first put.
+    """
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+        self.queue: Any = None
+
+    def put(self, tick: tuple[int, str | None]) -> None:
+        if self.queue is None:
+            from distributed import Queue, get_client
+
+            self.queue = Queue(self.name, client=get_client())
+        self.queue.put(tick)
+
+
 def _client(stack: contextlib.ExitStack, workers: int, scheduler: str | None) -> Any:
     """A Dask client of the existing ``scheduler``, or of a new local cluster (closed with ``stack``)."""
     from distributed import Client, LocalCluster
@@ -104,12 +124,13 @@ def _run_on_cluster(client: Any, function: Callable[..., Any], jobs: dict[Hashab
 
     tag = uuid.uuid4().hex
     ticks = Queue(f"ticks-{tag}", client=client)
+    worker_ticks = _QueueTicks(ticks.name)
 
     def drain() -> None:
         for tick in ticks.get(batch=True):
             _advance(bar, *tick)
 
-    futures = {client.submit(_single_threaded, function, *args, ticks, key=f"job-{i}-{tag}", pure=False): key
+    futures = {client.submit(_single_threaded, function, *args, worker_ticks, key=f"job-{i}-{tag}", pure=False): key
                for i, (key, args) in enumerate(jobs.items())}
     results: dict[Hashable, Any] = {}
     pending = set(futures)
