@@ -1,18 +1,23 @@
-"""Closed-loop benchmark of the node suite over DDS.
+"""Closed-loop benchmark of the node suite over DDS, beside a bare rclpy baseline of the same run.
 
 Prints (or with --json gives as one object):
-  * latency from a /joint_states message to its effort command, p50 and p99, measured by the
-    simulator (publish to receipt), at 100 Hz and 1 kHz: for the full lockstep suite (the
-    controller waits for the schedule of the same stamp, so three nodes are in the loop) and
-    for the torque controller alone (fixed startup gains, no estimator or scheduler);
-  * the lockstep real-time factor of the full suite (sim time over wall time);
-  * the estimator's accuracy on the three shipped push bags: constant push size error (%),
-    height error (m), impulse error (%), detection delay (ms), each the worst over the bag.
+  * ``baseline``: a bare rclpy round trip between two processes, the same message types
+    (/joint_states out, a Float64MultiArray back), QoS and rate, p50 / p99, at 100 Hz and 1 kHz;
+  * ``suite_100hz``, ``suite_1khz``: the full lockstep suite (one hop: each joint state is
+    commanded with the schedule of the previous one), latency from a /joint_states message to
+    its effort command (measured by the simulator), p50 / p99, each also as a ratio to the
+    baseline p99, and the lockstep real-time factor (sim time over wall time);
+  * ``controller_only_*``: the same with the torque controller alone (startup gains);
+  * ``realtime_1khz``: 60 s in real-time mode at 1 kHz (simulator against wall time, controller
+    commanding every joint state at once): periods, late periods (no command by the next
+    period boundary), latency p99;
+  * the estimator's accuracy on the three shipped push bags.
 
     python benchmarks/loop.py [--json] [--quick]
 
-Targets: p99 < 2 ms at 1 kHz, real-time factor >= 1, size error < 5 %, height error < 5 cm,
-detection within 20 ms.
+Targets: lockstep real-time factor >= 1 at 1 kHz, suite p99 <= 2 x the baseline p99 at 1 kHz,
+at most 0.1 % late periods in real time at 1 kHz; estimator: size error < 5 %, height error
+< 5 cm, detection within 20 ms.
 """
 
 from __future__ import annotations
@@ -28,8 +33,14 @@ from balance_ros.core.io.run_analysis import RunSummary
 from balance_ros.tools.demo import REPO, run_scenario
 
 BAGS = ("impulse_series", "constant_series", "mixed_sequence")
-TARGETS = {"latency_p99_ms_1khz": 2.0, "real_time_factor": 1.0, "constant_size_error_pct": 5.0,
-           "height_error_m": 0.05, "impulse_error_pct": 5.0, "detection_delay_ms": 20.0}
+TARGETS = {"real_time_factor_1khz": 1.0, "suite_p99_over_baseline_p99_1khz": 2.0, "late_period_fraction": 0.001,
+           "constant_size_error_pct": 5.0, "height_error_m": 0.05, "impulse_error_pct": 5.0,
+           "detection_delay_ms": 20.0}
+RATES = {"100hz": 0.01, "1khz": 0.001}
+REALTIME_SECONDS = 60.0
+ROUNDTRIP_SECONDS = 5.0
+WARMUP_SECONDS = 1.0
+"""Round trips not counted at the start of the baseline (matching of reliable endpoints)."""
 
 
 def _worst(values: list[float]) -> float:
@@ -57,20 +68,120 @@ def loop_figures(summary: RunSummary) -> dict[str, float]:
     return {k: summary.loop.get(k, math.nan) for k in keys}
 
 
+def roundtrip(period: float, seconds: float, joints: int = 2) -> dict[str, float]:
+    """Bare rclpy round trip: this process publishes a JointState every ``period`` s and times
+    the Float64MultiArray an echo process answers with (suite QoS), p50 / p99 in ms over
+    ``seconds`` after WARMUP_SECONDS."""
+    import os
+    import subprocess
+    import time
+
+    import numpy as np
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+
+    from balance_ros.nodes.common import RELIABLE
+    from balance_ros.tools.demo import _private_domain
+
+    env = {**os.environ, "ROS_DOMAIN_ID": _private_domain(), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    echo = subprocess.Popen([sys.executable, __file__, "--echo"], env=env)
+    os.environ.update(ROS_DOMAIN_ID=env["ROS_DOMAIN_ID"], ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    rclpy.init()
+    node = rclpy.create_node("roundtrip_robot")
+    sent: dict[int, float] = {}
+    latencies: list[float] = []
+
+    def on_reply(msg: Float64MultiArray) -> None:
+        started = sent.pop(int(msg.data[0]), None)
+        if started is not None:
+            latencies.append(time.perf_counter() - started)
+
+    publisher = node.create_publisher(JointState, "/joint_states", RELIABLE)
+    node.create_subscription(Float64MultiArray, "/effort_controller/commands", on_reply, RELIABLE)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        deadline = time.monotonic() + 60.0
+        while publisher.get_subscription_count() < 1 or node.count_publishers("/effort_controller/commands") < 1:
+            executor.spin_once(timeout_sec=0.05)
+            if time.monotonic() > deadline:
+                raise RuntimeError("the echo process did not connect")
+        names = [f"joint_{i}" for i in range(joints)]
+        warmup = int(WARMUP_SECONDS / period)
+        count = warmup + int(seconds / period)
+        next_send = time.perf_counter()
+        for k in range(count):
+            if k == warmup:  # discovery and first-sample effects are over: start counting
+                latencies.clear()
+            msg = JointState(name=names, position=[float(k)] * joints, velocity=[0.0] * joints,
+                             effort=[0.0] * joints)
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(k * round(period * 1e9), 1_000_000_000)
+            sent[k] = time.perf_counter()
+            publisher.publish(msg)
+            next_send += period
+            while time.perf_counter() < next_send:
+                executor.spin_once(timeout_sec=max(0.0, next_send - time.perf_counter()))
+        end = time.perf_counter() + 0.5
+        while sent and time.perf_counter() < end:
+            executor.spin_once(timeout_sec=0.01)
+    finally:
+        node.destroy_node()
+        rclpy.shutdown()
+        echo.terminate()
+        echo.wait(timeout=10)
+    values = np.array(latencies) * 1e3
+    return {"p50_ms": float(np.percentile(values, 50)), "p99_ms": float(np.percentile(values, 99)),
+            "samples": int(values.size), "lost": int(len(sent))}
+
+
+def echo() -> None:
+    """The baseline's other process: answers every JointState with a Float64MultiArray (its first position)."""
+    import rclpy
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+
+    from balance_ros.nodes.common import RELIABLE
+
+    rclpy.init()
+    node = rclpy.create_node("roundtrip_controller")
+    publisher = node.create_publisher(Float64MultiArray, "/effort_controller/commands", RELIABLE)
+    node.create_subscription(JointState, "/joint_states",
+                             lambda msg: publisher.publish(Float64MultiArray(data=[msg.position[0], 0.0])), RELIABLE)
+    try:
+        rclpy.spin(node)
+    except BaseException:  # terminated by the benchmark
+        pass
+
+
 def run(quick: bool, workdir: Path) -> dict[str, object]:
     """Every measurement; returns the result object."""
-    result: dict[str, object] = {"latency": {}, "estimator": {}}
-    rates = {"100hz": 0.01, "1khz": 0.001}
+    result: dict[str, object] = {"baseline": {}, "estimator": {}}
+    for name, period in RATES.items():
+        print(f"baseline round trip: {name}", file=sys.stderr)
+        result["baseline"][f"roundtrip_{name}"] = roundtrip(period, ROUNDTRIP_SECONDS)
     latency_bag = REPO / "bags" / "mixed_sequence"
-    for name, period in rates.items():
+    for name, period in RATES.items():
         for scheduled in (True, False):
             label = f"{'suite' if scheduled else 'controller_only'}_{name}"
             print(f"latency run: {label}", file=sys.stderr)
             _, summary, problems = run_scenario(
-                latency_bag, workdir / label, tail=0.5, timeout=600.0,
+                latency_bag, workdir / label, tail=0.5, timeout=900.0,
                 common={"control_period": period}, scheduled=scheduled)
-            result["latency"][label] = {**loop_figures(summary), "problems": problems}
-    result["real_time_factor"] = result["latency"]["suite_100hz"]["real_time_factor"]
+            figures = loop_figures(summary)
+            baseline = result["baseline"][f"roundtrip_{name}"]["p99_ms"]
+            result[label] = {**figures, "p99_over_baseline_p99": figures["latency_p99_ms"] / baseline,
+                             "problems": problems}
+    print("real-time run: 60 s at 1 kHz", file=sys.stderr)
+    bag_seconds = _bag_seconds(latency_bag)
+    _, summary, problems = run_scenario(
+        latency_bag, workdir / "realtime_1khz", tail=max(0.5, REALTIME_SECONDS - bag_seconds), timeout=900.0,
+        common={"control_period": RATES["1khz"]}, mode="realtime")
+    loop = summary.loop
+    result["realtime_1khz"] = {"periods": loop.get("periods", math.nan), "late_periods": loop.get("late_periods", math.nan),
+                               "latency_p99_ms": loop.get("latency_p99_ms", math.nan), "fell": summary.fell,
+                               "problems": problems}
     for bag in BAGS[-1:] if quick else BAGS:
         print(f"estimator run: {bag}", file=sys.stderr)
         _, summary, problems = run_scenario(REPO / "bags" / bag, workdir / bag, tail=3.0, timeout=900.0)
@@ -79,12 +190,25 @@ def run(quick: bool, workdir: Path) -> dict[str, object]:
     return result
 
 
+def _bag_seconds(bag: Path) -> float:
+    """Sim seconds from the first to the last push request of a bag."""
+    from balance_ros.core.io.recording import load_push_schedule
+    requests = load_push_schedule(bag)
+    return (requests[-1].stamp_ns - requests[0].stamp_ns) * 1e-9
+
+
 def print_table(result: dict[str, object]) -> None:
     """Readable tables of the result."""
-    print(f"\n{'loop':<26}{'p50 ms':>9}{'p99 ms':>9}{'max ms':>9}{'RTF':>7}")
-    for label, row in result["latency"].items():
+    print(f"\n{'round trip':<26}{'p50 ms':>9}{'p99 ms':>9}")
+    for label, row in result["baseline"].items():
+        print(f"{label:<26}{row['p50_ms']:9.2f}{row['p99_ms']:9.2f}")
+    print(f"\n{'loop':<26}{'p50 ms':>9}{'p99 ms':>9}{'max ms':>9}{'p99/base':>9}{'RTF':>7}")
+    for label in (f"{who}_{rate}" for rate in RATES for who in ("suite", "controller_only")):
+        row = result[label]
         print(f"{label:<26}{row['latency_p50_ms']:9.2f}{row['latency_p99_ms']:9.2f}"
-              f"{row['latency_max_ms']:9.2f}{row['real_time_factor']:7.2f}")
+              f"{row['latency_max_ms']:9.2f}{row['p99_over_baseline_p99']:9.2f}{row['real_time_factor']:7.2f}")
+    rt = result["realtime_1khz"]
+    print(f"\nrealtime_1khz: {rt['periods']:.0f} periods, {rt['late_periods']:.0f} late, p99 {rt['latency_p99_ms']:.2f} ms")
     print(f"\n{'estimator':<18}{'pushes':>7}{'const %':>9}{'impulse %':>10}{'height m':>10}{'delay ms':>9}  fell")
     for bag, row in result["estimator"].items():
         print(f"{bag:<18}{row['pushes']:7d}{row['constant_size_error_pct']:9.2f}{row['impulse_error_pct']:10.2f}"
@@ -97,7 +221,11 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of tables")
     parser.add_argument("--quick", action="store_true", help="estimator accuracy on the mixed bag only")
+    parser.add_argument("--echo", action="store_true", help=argparse.SUPPRESS)  # the baseline's echo process
     args = parser.parse_args(argv)
+    if args.echo:
+        echo()
+        return 0
     with tempfile.TemporaryDirectory(prefix="balance_loop_") as workdir:
         result = run(args.quick, Path(workdir))
     if args.json:

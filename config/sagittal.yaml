@@ -43,7 +43,9 @@ torque_controller:
   ros__parameters:
     startup_table: gain_tables/sagittal_impulse.json  # gain table whose no-push entry (size 0 at the head) is used until the scheduler's gains and desired state arrive; absolute or relative to the package share directory
     stale_periods: 5  # no valid joint state for this many control periods (ROS clock: sim time under use_sim_time) → fallback
-    schedule_timeout: 0.5  # wall seconds to wait for a desired state stamped >= the joint state's before commanding with the latest schedule (default 0.05)
+    mode: lockstep  # 'lockstep': command the joint state of t_k+1 with the schedule computed from t_k (one hop, deterministic); 'realtime': command every joint state at once with the newest schedule
+    schedule_timeout: 0.5  # lockstep: wall seconds to wait for the schedule of the previous joint state before commanding with the newest held (default 0.05)
+    schedule_age_periods: 10  # realtime: a schedule stamped more than this many control periods before the joint state is stale; the startup (no-push) schedule is used instead
     cop_margin: 0.95  # each foot's joints are clipped to this margin x min(effort limit, sole lever x the foot's measured normal force)
     foot_load_timeout: 5  # a foot wrench stamped more than this many control periods from the joint state is stale
     stale_foot_load: 0.5  # while a foot's wrench is stale, its clip assumes this fraction of its upright normal force (never more than its last valid one)

@@ -12,12 +12,12 @@ from balance_ros.core.control.law import control_torque, foot_bounds
 from balance_ros.core.control.lqr_tables import upright_lqr_tables
 from balance_ros.core.errors import ConfigError, TableError
 from balance_ros.core.control.gain_table import GainTable, load_table
-from balance_ros.core.io.interfaces import gain_labels
+from balance_ros.core.io.interfaces import gain_labels, stamp_label, stamp_seconds
 from balance_ros.core.model.contact_robot import ContactRobot
 from balance_ros.core.model.push import PushKind
 from balance_ros.core.optimization.statics import Statics
 from balance_ros.core.control.safety import (
-    DESIRED_REJECTED, FOOT_STALE, GAINS_REJECTED, JOINT_REJECTED, OUT_OF_ORDER, SCHEDULE_LATE, STALE,
+    DESIRED_REJECTED, FOOT_STALE, GAINS_REJECTED, JOINT_REJECTED, OUT_OF_ORDER, SCHEDULE_LATE, SCHEDULE_STALE, STALE,
     TORQUE_NOT_FINITE, WRENCH_REJECTED, Cleared, ControllerSettings, Output, Problem, SafeController,
     guard_torque, match_gains, match_joint_state, startup_schedule,
 )
@@ -78,7 +78,7 @@ def feed(controller: SafeController, stamp: float, q: tuple[float, float], v: tu
     ('schedule_timeout', math.inf), ('cop_margin', 0.0), ('cop_margin', 1.5), ('foot_load_timeout', -1),
     ('stale_foot_load', -0.1), ('stale_foot_load', math.nan), ('fallback', 'hold'), ('damping', -1.0),
     ('damping', math.nan), ('damping_periods', 4), ('startup_table', ''), ('joints', ('ankle', 'ankle')),
-    ('control_period', 0.0),
+    ('control_period', 0.0), ('mode', 'fast'), ('schedule_age_periods', 0),
 ])
 def test_settings_reject_bad_values_by_name(name: str, value: object) -> None:
     """Each bad parameter value raises ConfigError naming that parameter."""
@@ -131,18 +131,30 @@ def test_match_gains_maps_rows_and_columns_by_name() -> None:
     efforts = ('hip', 'ankle')
     states = ('hip.velocity', 'ankle.position', 'ankle.velocity', 'hip.position')
     shuffled = K[np.ix_([1, 0], [3, 0, 2, 1])]
-    got = match_gains(list(gain_labels(efforts, states)), [2, 4], list(shuffled.ravel()), 0, JOINTS, STATES)
+    got, stamp = match_gains(list(gain_labels(efforts, states)), [2, 4], list(shuffled.ravel()), 0, JOINTS, STATES)
     np.testing.assert_array_equal(got, K)
+    assert stamp is None
 
 
 def test_match_gains_honours_the_data_offset() -> None:
     """Values before data_offset are padding."""
-    got = match_gains(list(gain_labels(JOINTS, STATES)), [2, 4], [99.0, 98.0, *K.ravel()], 2, JOINTS, STATES)
+    got, _ = match_gains(list(gain_labels(JOINTS, STATES)), [2, 4], [99.0, 98.0, *K.ravel()], 2, JOINTS, STATES)
     np.testing.assert_array_equal(got, K)
+
+
+def test_match_gains_reads_the_schedule_stamp() -> None:
+    """A third dimension of size 1 labelled stamp_ns=<int> carries the schedule's stamp."""
+    labels = [*gain_labels(JOINTS, STATES), stamp_label(1_790_000_000)]
+    got, stamp = match_gains(labels, [2, 4, 1], list(K.ravel()), 0, JOINTS, STATES)
+    np.testing.assert_array_equal(got, K)
+    assert stamp == stamp_seconds(1, 790_000_000)
 
 
 @pytest.mark.parametrize('labels, sizes, data, reason', [
     (['efforts=ankle,hip'], [2], list(K.ravel()), '1 layout dimensions'),
+    ([*gain_labels(JOINTS, STATES), 'stamp_ns=12'], [2, 4, 2], list(K.ravel()), 'stamp dimension has size 2'),
+    ([*gain_labels(JOINTS, STATES), 'stamp_ns=-1'], [2, 4, 1], list(K.ravel()), 'is not stamp_ns='),
+    ([*gain_labels(JOINTS, STATES), 'when=12'], [2, 4, 1], list(K.ravel()), 'is not stamp_ns='),
     (['rows=ankle,hip', gain_labels(JOINTS, STATES)[1]], [2, 4], list(K.ravel()), "does not start with 'efforts='"),
     (list(gain_labels(JOINTS, STATES)), [2, 3], list(K.ravel()), 'dimension sizes'),
     (list(gain_labels(JOINTS, STATES)), [2, 4], list(K.ravel())[:7], '7 values'),
@@ -277,48 +289,120 @@ def test_foot_load_staleness_and_rejection(sagittal: ContactRobot, table: GainTa
     assert WRENCH_REJECTED in keys(controller.on_foot_wrench('foot', 1.3, (0.0, 0.0, weight, 0, 0, 0)), Cleared)
 
 
-def test_lockstep_waits_for_the_desired_state_of_its_stamp(sagittal: ContactRobot, table: GainTable) -> None:
-    """Once a scheduler is heard, a joint state waits for a desired state stamped >= its own."""
+def _desired(controller: SafeController, stamp: float, hip: float) -> Output:
+    """A desired state stamped ``stamp`` whose hip position is ``hip`` (the rest zero)."""
+    return controller.on_desired(stamp, list(JOINTS), [0.0, hip], [0.0, 0.0])
+
+
+def _with(table: GainTable, model: ContactRobot, state: tuple[float, float], hip: float) -> np.ndarray:
+    """The startup gains' command for a state (q, v = 0) with x_d's hip at ``hip``, clip at load 0.5."""
+    start = startup_schedule(table, model)
+    return control_torque(start.gains, np.array([*state, 0.0, 0.0]), np.array([0.0, hip, 0.0, 0.0]),
+                          bounds(model, 0.5))
+
+
+def test_lockstep_commands_each_state_with_the_schedule_of_the_previous(sagittal: ContactRobot,
+                                                                         table: GainTable) -> None:
+    """The first joint state goes out at once with the newest schedule; then the state of t_k+1
+    waits for the schedule stamped t_k and uses it, even when a newer one is already held."""
     controller = make(sagittal, table)
-    controller.on_desired(0.99, list(JOINTS), [0.0, 0.0], [0.0, 0.0])
-    assert feed(controller, 1.0, (0.02, 0.0), now=10.0).command is None
-    assert controller.tick(10.04).command is None
-    assert controller.on_desired(0.995, list(JOINTS), [0.0, 0.0], [0.0, 0.0]).command is None
-    out = controller.on_desired(1.0, list(JOINTS), [0.01, 0.0], [0.0, 0.0])
-    start = startup_schedule(table, sagittal)
-    expected = control_torque(start.gains, np.array([0.02, 0, 0, 0]), np.array([0.01, 0, 0, 0]),
-                              bounds(sagittal, 0.5))
-    np.testing.assert_allclose(out.command, expected)
+    _desired(controller, 0.5, 0.01)
+    np.testing.assert_allclose(feed(controller, 1.0, (0.02, 0.0), now=10.0).command,
+                               _with(table, sagittal, (0.02, 0.0), 0.01))
+    assert feed(controller, 1.01, (0.03, 0.0), now=10.01).command is None  # needs the schedule of 1.0
+    assert controller.tick(10.02).command is None
+    out = _desired(controller, 1.0, 0.02)
+    np.testing.assert_allclose(out.command, _with(table, sagittal, (0.03, 0.0), 0.02))
     assert SCHEDULE_LATE in keys(out, Cleared)
-    assert controller.tick(10.045).command is None  # answered: nothing left to time out
+    assert controller.tick(10.015).command is None  # answered: nothing left to time out
+    _desired(controller, 1.01, 0.03)
+    _desired(controller, 1.02, 0.04)  # a scheduler ahead of the controller: not used for 1.02
+    np.testing.assert_allclose(feed(controller, 1.02, (0.04, 0.0), now=10.03).command,
+                               _with(table, sagittal, (0.04, 0.0), 0.03))
+    np.testing.assert_allclose(feed(controller, 1.03, (0.05, 0.0), now=10.04).command,
+                               _with(table, sagittal, (0.05, 0.0), 0.04))
 
 
-def test_schedule_timeout_commands_with_the_latest(sagittal: ContactRobot, table: GainTable) -> None:
-    """Without a matching desired state the command goes out after schedule_timeout, reported late."""
+def test_schedule_timeout_commands_with_the_newest(sagittal: ContactRobot, table: GainTable) -> None:
+    """Without the previous state's schedule the command goes out after schedule_timeout, reported late."""
     controller = make(sagittal, table, stale_periods=10)
-    controller.on_desired(0.5, list(JOINTS), [0.01, 0.0], [0.0, 0.0])
+    _desired(controller, 0.5, 0.01)
     feed(controller, 1.0, (0.02, 0.0), now=10.0)
-    assert controller.tick(10.049).command is None
-    late = controller.tick(10.05)
-    start = startup_schedule(table, sagittal)
-    expected = control_torque(start.gains, np.array([0.02, 0, 0, 0]), np.array([0.01, 0, 0, 0]),
-                              bounds(sagittal, 0.5))
-    np.testing.assert_allclose(late.command, expected)
+    assert feed(controller, 1.01, (0.02, 0.0), now=10.01).command is None
+    assert controller.tick(10.059).command is None
+    late = controller.tick(10.06)
+    np.testing.assert_allclose(late.command, _with(table, sagittal, (0.02, 0.0), 0.01))
     assert SCHEDULE_LATE in keys(late, Problem)
-    assert controller.tick(10.06).command is None
+    assert controller.tick(10.07).command is None
 
 
 def test_newer_joint_state_replaces_a_waiting_one(sagittal: ContactRobot, table: GainTable) -> None:
     """A joint state arriving while one waits is commanded at once (late), the older one is dropped."""
     controller = make(sagittal, table)
-    controller.on_desired(0.5, list(JOINTS), [0.0, 0.0], [0.0, 0.0])
-    assert feed(controller, 1.0, (0.02, 0.0), now=10.0).command is None
-    out = feed(controller, 1.01, (0.03, 0.0), now=10.01)
-    start = startup_schedule(table, sagittal)
-    np.testing.assert_allclose(out.command, control_torque(start.gains, np.array([0.03, 0, 0, 0]), start.desired,
-                                                           bounds(sagittal, 0.5)))
+    _desired(controller, 0.5, 0.0)
+    feed(controller, 1.0, (0.02, 0.0), now=10.0)
+    assert feed(controller, 1.01, (0.02, 0.0), now=10.01).command is None
+    out = feed(controller, 1.02, (0.03, 0.0), now=10.02)
+    np.testing.assert_allclose(out.command, _with(table, sagittal, (0.03, 0.0), 0.0))
     assert SCHEDULE_LATE in keys(out, Problem)
     assert controller.tick(10.03).command is None  # the replaced state is never commanded
+
+
+def test_realtime_commands_at_once_with_the_newest_and_falls_back_when_it_is_old(sagittal: ContactRobot,
+                                                                                table: GainTable) -> None:
+    """Realtime: no waiting; the newest schedule is used, unless it is more than
+    schedule_age_periods periods older than the joint state: then the startup schedule (reported)."""
+    controller = make(sagittal, table, mode='realtime', schedule_age_periods=3)
+    _desired(controller, 1.0, 0.05)
+    np.testing.assert_allclose(feed(controller, 1.0, (0.02, 0.0)).command, _with(table, sagittal, (0.02, 0.0), 0.05))
+    _desired(controller, 1.01, 0.06)
+    np.testing.assert_allclose(feed(controller, 1.01, (0.02, 0.0)).command, _with(table, sagittal, (0.02, 0.0), 0.06))
+    ok = feed(controller, 1.035, (0.02, 0.0))
+    np.testing.assert_allclose(ok.command, _with(table, sagittal, (0.02, 0.0), 0.06))
+    assert SCHEDULE_STALE in keys(ok, Cleared)
+    stale = feed(controller, 1.05, (0.02, 0.0))
+    start = startup_schedule(table, sagittal)
+    np.testing.assert_allclose(stale.command, control_torque(start.gains, np.array([0.02, 0, 0, 0]), start.desired,
+                                                             bounds(sagittal, 0.5)))
+    assert SCHEDULE_STALE in keys(stale, Problem)
+    _desired(controller, 1.06, 0.07)
+    fresh = feed(controller, 1.06, (0.02, 0.0))
+    np.testing.assert_allclose(fresh.command, _with(table, sagittal, (0.02, 0.0), 0.07))
+    assert SCHEDULE_STALE in keys(fresh, Cleared)
+
+
+def test_stamped_gains_pair_with_the_desired_state_of_their_stamp(sagittal: ContactRobot, table: GainTable) -> None:
+    """Stamped gains and desired states pair by stamp whichever arrives first; a joint state
+    waiting for that schedule is commanded when it is complete."""
+    controller = make(sagittal, table)
+
+    def gains(matrix: np.ndarray, stamp_ns: int) -> Output:
+        return controller.on_gains([*gain_labels(JOINTS, STATES), stamp_label(stamp_ns)], [2, 4, 1],
+                                   list(matrix.ravel()), 0)
+
+    gains(K, 500_000_000)
+    _desired(controller, 0.5, 0.0)
+    np.testing.assert_array_equal(controller.schedule.gains, K)
+    feed(controller, 1.0, (0.02, 0.0), now=10.0)
+    assert feed(controller, 1.01, (0.02, 0.0), now=10.01).command is None
+    assert _desired(controller, 1.0, 0.01).command is None  # its gains are not there yet
+    gains(3 * K, 1_010_000_000)  # the next schedule's gains, early: they wait for their own stamp
+    out = gains(2 * K, 1_000_000_000)
+    x, x_d = np.array([0.02, 0.0, 0.0, 0.0]), np.array([0.0, 0.01, 0.0, 0.0])
+    np.testing.assert_allclose(out.command, control_torque(2 * K, x, x_d, bounds(sagittal, 0.5)))
+    _desired(controller, 1.01, 0.0)
+    np.testing.assert_array_equal(controller.schedule.gains, 3 * K)
+
+
+def test_unstamped_gains_apply_at_once(sagittal: ContactRobot, table: GainTable) -> None:
+    """Gains without a stamp (another scheduler) replace the gains of every schedule held."""
+    controller = make(sagittal, table)
+    publish_gains(controller, K)
+    _desired(controller, 0.5, 0.0)
+    publish_gains(controller, 2 * K)
+    np.testing.assert_array_equal(controller.schedule.gains, 2 * K)
+    _desired(controller, 0.6, 0.0)
+    np.testing.assert_array_equal(controller.schedule.gains, 2 * K)
 
 
 def test_nothing_is_published_before_the_first_joint_state(sagittal: ContactRobot, table: GainTable) -> None:

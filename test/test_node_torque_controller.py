@@ -48,7 +48,6 @@ K1 = np.array([[300.0, -50.0, 40.0, 5.0], [20.0, 150.0, 10.0, 30.0]])
 K2 = np.array([[250.0, -20.0, 60.0, 2.0], [10.0, 120.0, 5.0, 25.0]])
 LOAD = 0.9
 ZERO = (0.0, 0.0, 0.0, 0.0)
-FAR_FUTURE = 1_000_000  # a desired state stamped here pairs with every joint state at once
 MAIN = {'use_sim_time': 'true', 'joints': '[hip, ankle]', 'stale_periods': '1000', 'damping_periods': '1000'}
 # Staleness is judged on the ROS clock: on the wall clock here, as on hardware (no /clock).
 STALE_RUN = {'use_sim_time': 'false', 'joints': '[hip, ankle]', 'stale_periods': '50', 'damping': '200.0',
@@ -286,10 +285,11 @@ def expected(model: ContactRobot, gains: np.ndarray, x: Sequence[float], x_d: Se
 
 
 def restore(peer: Peer) -> None:
-    """The baseline of a test: K1 and a zero desired state stamped far in the future (every joint
-    state pairs at once), settled on whatever came before (the tests check values after this)."""
+    """The baseline of a test: K1 and a zero desired state stamped with the last joint state (the
+    schedule the next joint state is commanded with), settled on whatever came before (the tests
+    check values after this)."""
     peer.publish_gains(K1)
-    peer.publish_desired((0.0, 0.0), (0.0, 0.0), peer.stamp(FAR_FUTURE * 100))
+    peer.publish_desired((0.0, 0.0), (0.0, 0.0), peer.stamp(peer.tick))
     x = (0.01, -0.01, 0.0, 0.0)
     peer.settle(x[:2], x[2:], expected(peer.model, K1, x, ZERO, LOAD), None)
 
@@ -319,7 +319,7 @@ def test_known_gains_by_label_and_joint_names(controller: Peer) -> None:
     efforts, states = ('hip', 'ankle'), ('hip.velocity', 'ankle.position', 'hip.position', 'ankle.velocity')
     controller.publish_gains(K2[np.ix_([1, 0], [3, 0, 1, 2])], efforts, states)
     x_d = (0.01, -0.02, 0.0, 0.05)
-    controller.publish_desired(x_d[:2], x_d[2:], controller.stamp(FAR_FUTURE * 100 + 1), names=('hip', 'ankle'))
+    controller.publish_desired(x_d[:2], x_d[2:], controller.stamp(controller.tick), names=('hip', 'ankle'))
     x = (0.03, 0.01, -0.1, 0.2)
     controller.settle(x[:2], x[2:], expected(model, K2, x, x_d, LOAD),
                       [expected(model, k, x, d, LOAD) for k, d in ((K1, ZERO), (K2, ZERO), (K1, x_d))])
@@ -328,7 +328,7 @@ def test_known_gains_by_label_and_joint_names(controller: Peer) -> None:
             command = controller.command_for(x[:2], x[2:], names).values
             np.testing.assert_allclose(command, expected(model, K2, x, x_d, LOAD), rtol=1e-9, atol=1e-12)
     u_d = (4.0, -9.0)  # the desired state's efforts are u_d, matched by name like its positions
-    controller.publish_desired(x_d[:2], x_d[2:], controller.stamp(FAR_FUTURE * 100 + 2), names=('hip', 'ankle'),
+    controller.publish_desired(x_d[:2], x_d[2:], controller.stamp(controller.tick), names=('hip', 'ankle'),
                                u=u_d)
     controller.settle(x[:2], x[2:], expected(model, K2, x, x_d, LOAD, u_d), [expected(model, K2, x, x_d, LOAD)])
     command = controller.command_for(x[:2], x[2:]).values
@@ -340,10 +340,13 @@ def test_known_gains_by_label_and_joint_names(controller: Peer) -> None:
 
 
 def test_lockstep_pairing_and_schedule_late(controller: Peer) -> None:
-    """A joint state waits for the desired state of its stamp; without one it is commanded after
-    schedule_timeout with the latest (one 'schedule late' episode per late stretch)."""
+    """Each joint state is commanded with the schedule of the joint state before it: at once when
+    that is held, else when it arrives, else after schedule_timeout with the newest held (one
+    'schedule late' episode per late stretch)."""
     model = controller.model
     restore(controller)
+    controller.spin_until(lambda: controller.starts(SCHEDULE_LATE) == controller.clears(SCHEDULE_LATE), WAIT,
+                          "no 'schedule late' episode open")
     late_starts, late_clears = controller.starts(SCHEDULE_LATE), controller.clears(SCHEDULE_LATE)
     x_a, x_b = (0.02, 0.0, 0.0, 0.0), (-0.03, 0.01, 0.0, 0.0)
     x = (0.01, -0.01, 0.0, 0.0)
@@ -352,17 +355,23 @@ def test_lockstep_pairing_and_schedule_late(controller: Peer) -> None:
     assert late.latency >= 0.05, f'a late command came {late.latency:.3f} s after its joint state, before the timeout'
     for _ in range(2):  # the late stretch goes on: still one episode
         assert controller.command_for(x[:2], x[2:]).latency >= 0.05
-    stamp = controller.publish_state(*message_state(x[:2], x[2:]))
+    previous = controller.stamp(controller.tick)
+    controller.publish_state(*message_state(x[:2], x[2:]))  # waits for the schedule of ``previous``
     count = len(controller.commands)
-    controller.publish_desired(x_b[:2], x_b[2:], stamp)  # the scheduler's answer for that stamp
+    controller.observe(0.02)
+    assert len(controller.commands) == count, 'commanded before its schedule arrived'
+    controller.publish_desired(x_b[:2], x_b[2:], previous)  # the scheduler's answer for the state before
     controller.spin_until(lambda: len(controller.commands) > count, WAIT, 'the paired command')
     np.testing.assert_allclose(controller.commands[count].values, expected(model, K1, x, x_b, LOAD), rtol=1e-9)
     controller.wait_for_clear(SCHEDULE_LATE, late_clears)
     assert controller.starts(SCHEDULE_LATE) == late_starts + 1
     assert controller.command_for(x[:2], x[2:]).latency >= 0.05  # a second late stretch: a second episode
-    stamp = controller.publish_state(*message_state(x[:2], x[2:]))
-    controller.publish_desired(x_b[:2], x_b[2:], stamp)
+    previous = controller.stamp(controller.tick)
+    controller.publish_state(*message_state(x[:2], x[2:]))
+    controller.publish_desired(x_b[:2], x_b[2:], previous)
     controller.wait_for_clear(SCHEDULE_LATE, late_clears + 1)
+    controller.spin_until(lambda: controller.starts(SCHEDULE_LATE) >= late_starts + 2, WAIT, 'the second episode')
+    controller.observe(0.1)
     assert controller.starts(SCHEDULE_LATE) == late_starts + 2
     restore(controller)
 
@@ -445,7 +454,7 @@ def test_bad_desired_state_and_foot_wrench(controller: Peer) -> None:
     desired_starts, desired_clears = controller.starts(DESIRED_REJECTED), controller.clears(DESIRED_REJECTED)
     for _ in range(2):
         msg = JointState(name=['hip', 'ankle'], position=[math.nan, 0.1], velocity=[0.0, 0.0])
-        msg.header.stamp = controller.stamp(FAR_FUTURE * 100 + 1)
+        msg.header.stamp = controller.stamp(controller.tick)
         controller.desired.publish(msg)
         controller.spin_until(lambda: controller.starts(DESIRED_REJECTED) > desired_starts, WAIT, 'the rejection')
         np.testing.assert_allclose(controller.command_for(x[:2], x[2:]).values,

@@ -134,3 +134,20 @@ def test_suite_matches_the_core_chain(case: Case) -> None:
     np.testing.assert_allclose(run.state_time[:common], offline.time[:common], atol=1e-9)
     np.testing.assert_allclose(run.positions[:common], offline.positions[:common], atol=1e-6)
     np.testing.assert_allclose(run.efforts[1:common], offline.torques[:common - 1], atol=1e-6)
+
+
+def test_realtime_mode_keeps_the_robot_up(tmp_path: Path) -> None:
+    """Simulator and controller in real-time mode (wall clock, no waiting: the controller commands
+    every joint state at once with the newest schedule): a small head impulse is recovered, no
+    node fails, and the simulator counts its periods and the late ones."""
+    config = tmp_path / "realtime.yaml"
+    config.write_text(yaml.safe_dump({"model": str(model_file("sagittal")), "scenarios": {"realtime_short": {
+        "pushes": [{"kind": "impulse", "size": 4.0, "height": "head", "direction": "forward", "start": 0.5}],
+        "recovery": 2.0}}}))
+    (scenario,) = load_scenarios(config)
+    bag = write_scenario_bag(scenario, tmp_path / "realtime_short", config.name)
+    run, summary, problems = run_scenario(bag, tmp_path / "run", tail=1.0, timeout=300.0, model="sagittal",
+                                          mode="realtime")
+    assert problems == [] and not summary.fell, problems
+    assert summary.loop["periods"] > 100 and 0 <= summary.loop["late_periods"] <= summary.loop["periods"]
+    assert len(summary.episodes) == 1

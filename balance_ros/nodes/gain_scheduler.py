@@ -1,7 +1,8 @@
 """gain_scheduler: gains and desired state for the current or last detected push.
 
 For every /push/estimate it publishes /gain_scheduler/gains (K in the ``joints`` order, layout
-labelled with ``interfaces.gain_labels``) and then /gain_scheduler/desired_state (x_d in its
+labelled with ``interfaces.gain_labels`` and a third dimension of size 1 carrying the stamp,
+``interfaces.stamp_label``) and then /gain_scheduler/desired_state (x_d in its
 positions and velocities, the desired efforts u_d in its efforts, stamped with the estimate's
 stamp), both latched; at startup, before any estimate, the no-push schedule once,
 stamped 0.  An estimate that cannot be decoded (wrong layout or label, wrong size, non-finite
@@ -81,14 +82,16 @@ class GainSchedulerNode(Node):
         gains, desired, efforts = self._scheduler.in_command_order(schedule)
         message = Float64MultiArray()
         rows, cols = gains.shape
+        nanoseconds = round(stamp * 1e9)
         message.layout.dim = [
             MultiArrayDimension(label=self._labels[0], size=rows, stride=rows * cols),
             MultiArrayDimension(label=self._labels[1], size=cols, stride=cols),
+            MultiArrayDimension(label=interfaces.stamp_label(nanoseconds), size=1, stride=1),
         ]
         message.data = [float(x) for x in gains.ravel()]
         self._gains.publish(message)
         state = JointState()
-        state.header.stamp = Time(nanoseconds=round(stamp * 1e9)).to_msg()
+        state.header.stamp = Time(nanoseconds=nanoseconds).to_msg()
         state.name = list(self._scheduler.settings.joints)
         state.position = [float(x) for x in desired[:rows]]
         state.velocity = [float(x) for x in desired[rows:]]

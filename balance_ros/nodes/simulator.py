@@ -10,7 +10,8 @@ seconds, else it holds the last command and reports "controller late"), and step
 /clock advances only when a period is stepped.  Lockstep starts once a controller is there (a
 subscriber of /joint_states and a publisher of commands).  In ``realtime`` mode it steps the
 physics against wall time, publishing /clock each physics step, and applies commands as they
-come.
+come; a period whose command has not arrived by the next period boundary counts as late
+(``late_periods`` of the loop status).
 
 Behaviour on bad input (each a /diagnostics episode, the node keeps going): a command of the
 wrong size or with non-finite values is ignored (the last good one stays, and in lockstep it
@@ -343,6 +344,8 @@ class SimulatorNode(Node):
                 self._stop.wait(deadline - now)
             with self._lock:
                 self._engine.step()
+                if self._engine.at_period_boundary and self._awaiting:
+                    self._stats.missed()  # the last state's command did not come within its period
                 sample = self._boundary() if self._engine.at_period_boundary else None
                 sim_time = self._engine.time
             if sample is None:

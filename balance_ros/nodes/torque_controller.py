@@ -24,15 +24,15 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from balance_ros.core.control.gain_table import load_table
-from balance_ros.core.io.interfaces import DESIRED_STATE, EFFORT_COMMANDS, GAINS, JOINT_STATES
+from balance_ros.core.io.interfaces import DESIRED_STATE, EFFORT_COMMANDS, GAINS, JOINT_STATES, stamp_seconds
 from balance_ros.core.control.safety import ControllerSettings, Output, Problem, SafeController, startup_schedule
 from balance_ros.nodes.common import (
-    ERROR, LATCHED, RELIABLE, WARN, Diagnostics, load_model, read_settings, resolve_path, run,
+    ERROR, LATCHED_READER, RELIABLE, WARN, Diagnostics, load_model, read_settings, resolve_path, run,
 )
 
 
 def _seconds(stamp: Time) -> float:
-    return stamp.sec + stamp.nanosec * 1e-9
+    return stamp_seconds(stamp.sec, stamp.nanosec)
 
 
 class TorqueController(Node):
@@ -51,8 +51,8 @@ class TorqueController(Node):
         # wrenches, gains and desired state before its joint state.
         for foot, topic in zip(self._core.feet, settings.foot_topics(self._core.feet)):
             self.create_subscription(WrenchStamped, topic, functools.partial(self._on_wrench, foot), RELIABLE)
-        self.create_subscription(Float64MultiArray, GAINS, self._on_gains, LATCHED)
-        self.create_subscription(JointState, DESIRED_STATE, self._on_desired, LATCHED)
+        self.create_subscription(Float64MultiArray, GAINS, self._on_gains, LATCHED_READER)
+        self.create_subscription(JointState, DESIRED_STATE, self._on_desired, LATCHED_READER)
         self.create_subscription(JointState, JOINT_STATES, self._on_joint_state, RELIABLE)
         self.create_timer(settings.control_period, self._on_tick, clock=self._steady)
 

@@ -152,10 +152,11 @@ def wait_for_subscribers(expected: dict[str, int], timeout: float, suite: Suite)
 def run_scenario(
     bag: Path, output: Path, tail: float, timeout: float,
     common: dict[str, object] | None = None, scheduled: bool = True, model: str = DEFAULT_MODEL,
-    tables: dict[PushKind, Path] | None = None,
+    tables: dict[PushKind, Path] | None = None, mode: str = "lockstep",
 ) -> tuple[RunRecord, RunSummary, list[str]]:
     """Run the suite of a model on a push bag; returns the recorded run, its summary and problems.
 
+    ``mode`` is the simulator's and the controller's (``lockstep`` or ``realtime``);
     ``common`` overrides parameters of every node (e.g. control_period); without
     ``scheduled`` the estimator and scheduler are left out and the controller keeps its
     startup gains (to time the controller alone); ``tables`` replace the parameter file's.
@@ -167,6 +168,7 @@ def run_scenario(
     scheduler = {"impulse_table": str(tables[PushKind.IMPULSE]),
                  "constant_table": str(tables[PushKind.CONSTANT])} if tables else {}
     controller = {"startup_table": str(tables[PushKind.IMPULSE])} if tables else {}
+    controller["mode"] = mode
     run_bag = output / "run_bag"
     problems: list[str] = []
     print(f"ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']} (localhost only); node logs in {output}/", file=sys.stderr)
@@ -180,7 +182,7 @@ def run_scenario(
         if scheduled:
             expected[interfaces.PUSH_ESTIMATE] = 2
         wait_for_subscribers(expected, 60.0, suite)
-        suite.start("simulator", mode="lockstep", min_subscribers=expected[interfaces.JOINT_STATES])
+        suite.start("simulator", mode=mode, min_subscribers=expected[interfaces.JOINT_STATES])
         player = suite.start("push_player", bag=str(bag), tail=float(tail), exit_when_done=True)
         deadline = time.monotonic() + timeout
         while player.poll() is None and time.monotonic() < deadline and not suite.failed():

@@ -1,9 +1,11 @@
 """The node suite's control chain without DDS: simulator → estimator → scheduler → controller.
 
-Each control period, exactly as in lockstep: the simulation publishes its sample, the
-estimator updates from the joint state and every foot's wrench, the scheduler picks gains, the
-desired state and the desired efforts for the estimate, and the controller's law
-u = clip(u_d − K(x − x_d)) with the per-foot clip gives the command held over the next period.
+Each control period, exactly as in lockstep (``core.control.safety``, mode ``lockstep``): the
+simulation publishes its sample; the controller's law u = clip(u_d − K(x − x_d)) with the
+per-foot clip gives the command held over the next period, from the schedule computed in the
+previous period (the no-push schedule in the first); the estimator updates from the joint state
+and every foot's wrench, and the scheduler picks the gains, desired state and desired efforts
+for the estimate, which the next period's command uses.
 Generic over the model (any ContactRobot, with the parameters its generated parameter file
 gives).  Deterministic and fast, it lets tests and tools replay push bags against gain tables;
 the DDS suite must behave the same (test_suite.py checks it to 1e-6 for both shipped models).
@@ -81,14 +83,15 @@ def run_closed_loop(
     levers = robot.foot_levers()
     foot_ok = True
     sample = sim.sample()
+    schedule = gain_scheduler.rest()
     while sample.time < duration - 1e-9 and sample.fall is None:
         readings = [sample.reactions[c.name] for c in robot.contacts]
-        estimate = push_estimator.update(sample.time, sample.position, sample.velocity, sample.effort,
-                                         [np.concatenate([r.force, r.moment]) for r in readings])
-        schedule = gain_scheduler.schedule(estimate)
         state = np.concatenate([sample.position, sample.velocity])
         bounds = foot_bounds(robot.effort_limit, levers, np.array([r.normal for r in readings]), cop_margin)
         tau = control_torque(schedule.gains, state, schedule.desired, bounds, desired_effort=schedule.efforts)
+        estimate = push_estimator.update(sample.time, sample.position, sample.velocity, sample.effort,
+                                         [np.concatenate([r.force, r.moment]) for r in readings])
+        schedule = gain_scheduler.schedule(estimate)
         times.append(sample.time)
         positions.append(sample.position)
         velocities.append(sample.velocity)

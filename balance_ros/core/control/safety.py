@@ -16,7 +16,7 @@ fresh foot wrench, a command paired in time, a finite torque):
   A desired state's efforts are u_d (one per name, or none: zeros).
 * Joint states stamped at or before the last one used are dropped (``joint state out of
   order``).  A rejected or dropped joint state gets no command.
-* Gains: the two layout labels (``interfaces.gain_labels``) name efforts and states; K is
+* Gains: the first two layout labels (``interfaces.gain_labels``) name efforts and states; K is
   mapped by name into the model order.  Unknown, missing or duplicate names, dimension sizes
   that do not match the labels, a data length that does not match the dimensions, or a
   non-finite gain reject the message (``gains rejected``); the last valid gains stay in use.
@@ -25,13 +25,25 @@ fresh foot wrench, a command paired in time, a finite torque):
 * Startup: until valid gains / a valid desired state arrive, the startup table's entry for
   no push (size 0 at the head, direction 0) is used (its K, x_d and u_d), so the robot balances
   from the first joint state without the scheduler.
-* Lockstep pairing: once a desired state has been received, the command for a joint state
-  stamped t_k goes out as soon as a desired state stamped ≥ t_k is held, else at the first
-  timer tick after ``schedule_timeout`` (wall) with the latest schedule (``schedule late``).
-  A joint state arriving while another still waits replaces it and is commanded at once with
-  the latest schedule (``schedule late``: the scheduler is more than a period behind).  Before
-  any desired state there is no scheduler to wait for: commands go out at once.  The latest
-  valid gains and desired state are held whatever their stamps (gains carry none).
+* Schedules: gains and a desired state make one schedule, stamped with the desired state's
+  stamp (the joint state the scheduler computed it from).  Gains stamped in an optional third
+  layout dimension (``interfaces.stamp_label``, as the shipped scheduler sends them) pair with
+  the desired state of the same stamp, whichever arrives first (topics are not ordered with
+  each other); unstamped gains (another scheduler) apply at once to every schedule held, and a
+  desired state pairs with the newest of them.
+* ``mode`` ``lockstep`` (one hop, deterministic): the joint state stamped t_{k+1} is commanded
+  with the schedule computed from the previous commanded joint state (stamped t_k): the newest
+  held schedule stamped ≤ t_k (if all are newer, the newest).  It goes out at once when a schedule stamped ≥ t_k is held (in
+  a healthy loop it arrived during the previous period), else as soon as one arrives, or at
+  the first timer tick after ``schedule_timeout`` (wall) with the newest held
+  (``schedule late``).  A joint state arriving while another still waits replaces it and is
+  commanded at once (``schedule late``).  The first joint state (and the first after a stale
+  episode) goes out at once with the newest schedule held.  core/control/closed_loop.py runs the
+  same rule offline.
+* ``mode`` ``realtime`` (hardware): every joint state is commanded at once with the newest
+  schedule held; one stamped more than ``schedule_age_periods`` control periods before the
+  joint state is too old: the startup (no-push) schedule is used instead and ``schedule
+  stale`` is reported, until a fresh schedule arrives.
 * Each foot's normal force is F_z of its latest finite wrench (the sensor frame's z, up for a foot
   on the ground), used when its stamp is within ``foot_load_timeout`` control periods of the joint
   state's stamp.  Otherwise (never received, or old) that foot's joints are clipped as if its
@@ -62,7 +74,7 @@ import numpy as np
 from balance_ros.core.control.law import control_torque, foot_bounds
 from balance_ros.core.errors import ConfigError, TableError
 from balance_ros.core.control.gain_table import GainTable
-from balance_ros.core.io.interfaces import parse_gain_labels
+from balance_ros.core.io.interfaces import parse_gain_labels, parse_stamp_label
 from balance_ros.core.model.joints import name_indices
 from balance_ros.core.model.contact_robot import ContactRobot
 from balance_ros.core.optimization.statics import Statics
@@ -76,9 +88,13 @@ DESIRED_REJECTED = "desired state rejected"
 WRENCH_REJECTED = "foot wrench rejected"
 FOOT_STALE = "foot load stale"
 SCHEDULE_LATE = "schedule late"
+SCHEDULE_STALE = "schedule stale"
 TORQUE_NOT_FINITE = "torque not finite"
 
 FALLBACKS = ("damping", "zero")
+MODES = ("lockstep", "realtime")
+HELD_SCHEDULES = 16
+"""Received schedules kept for the lockstep pairing (the scheduler is at most this many periods ahead)."""
 
 
 def _count(name: str, value: Any, minimum: int) -> None:
@@ -101,9 +117,15 @@ class ControllerSettings(RobotSettings):
         "gain table whose no-push entry (size 0 at the head) is used until the scheduler's gains "
         "and desired state arrive; absolute or relative to the package share directory")
     stale_periods: int = setting(5, "no valid joint state for this many control periods (ROS clock: sim time under use_sim_time) → fallback")
+    mode: str = setting(
+        "lockstep", "'lockstep': command the joint state of t_k+1 with the schedule computed from t_k (one hop, "
+                    "deterministic); 'realtime': command every joint state at once with the newest schedule")
     schedule_timeout: float = setting(
-        0.05, "wall seconds to wait for a desired state stamped >= the joint state's before commanding "
-              "with the latest schedule")
+        0.05, "lockstep: wall seconds to wait for the schedule of the previous joint state before commanding "
+              "with the newest held")
+    schedule_age_periods: int = setting(
+        10, "realtime: a schedule stamped more than this many control periods before the joint state is stale; "
+            "the startup (no-push) schedule is used instead")
     cop_margin: float = setting(
         0.95, "each foot's joints are clipped to this margin x min(effort limit, sole lever x the foot's "
               "measured normal force)")
@@ -123,7 +145,9 @@ class ControllerSettings(RobotSettings):
         require(isinstance(self.startup_table, str) and self.startup_table != "", "startup_table",
                 self.startup_table, "must be a gain table path")
         _count("stale_periods", self.stale_periods, 1)
+        require(self.mode in MODES, "mode", self.mode, f"must be one of {MODES}")
         positive("schedule_timeout", self.schedule_timeout)
+        _count("schedule_age_periods", self.schedule_age_periods, 1)
         _fraction("cop_margin", self.cop_margin, low_open=True)
         _count("foot_load_timeout", self.foot_load_timeout, 0)
         _fraction("stale_foot_load", self.stale_foot_load, low_open=False)
@@ -191,13 +215,20 @@ def match_joint_state(names: Sequence[str], positions: Sequence[float], velociti
 
 
 def match_gains(labels: Sequence[str], sizes: Sequence[int], data: Sequence[float], offset: int,
-                joints: Sequence[str], states: Sequence[str]) -> np.ndarray:
-    """K (len(joints) × len(states)) from a row-major gains message, rows and columns by name."""
-    if len(labels) != 2 or len(sizes) != 2:
-        raise ConfigError(f"gains: {len(labels)} layout dimensions, expected 2 (efforts, states)")
+                joints: Sequence[str], states: Sequence[str]) -> tuple[np.ndarray, float | None]:
+    """K (len(joints) × len(states)) from a row-major gains message, rows and columns by name, and
+    its schedule stamp (s) from an optional third dimension of size 1 (``interfaces.stamp_label``)."""
+    if len(labels) not in (2, 3) or len(sizes) != len(labels):
+        raise ConfigError(f"gains: {len(labels)} layout dimensions, expected 2 (efforts, states) and "
+                          "optionally a stamp")
+    stamp = None
+    if len(labels) == 3:
+        if sizes[2] != 1:
+            raise ConfigError(f"gains: the stamp dimension has size {sizes[2]}, expected 1")
+        stamp = parse_stamp_label(labels[2])
     efforts, columns = parse_gain_labels((labels[0], labels[1]))
-    if (len(efforts), len(columns)) != tuple(sizes):
-        raise ConfigError(f"gains: dimension sizes {list(sizes)} do not match the labels "
+    if (len(efforts), len(columns)) != tuple(sizes[:2]):
+        raise ConfigError(f"gains: dimension sizes {list(sizes[:2])} do not match the labels "
                           f"({len(efforts)} efforts, {len(columns)} states)")
     if offset < 0 or len(data) != offset + len(efforts) * len(columns):
         raise ConfigError(f"gains: {len(data)} values with offset {offset} for a "
@@ -205,7 +236,7 @@ def match_gains(labels: Sequence[str], sizes: Sequence[int], data: Sequence[floa
     rows = name_indices(efforts, joints, "gains efforts")
     cols = name_indices(columns, states, "gains states")
     matrix = _finite(data[offset:], "gains").reshape(len(efforts), len(columns))
-    return matrix[np.ix_(rows, cols)]
+    return matrix[np.ix_(rows, cols)], stamp
 
 
 def guard_torque(tau: np.ndarray, effort_limit: np.ndarray) -> tuple[np.ndarray, bool]:
@@ -245,11 +276,19 @@ def startup_schedule(table: GainTable, model: ContactRobot) -> Schedule:
     return Schedule(lookup.gains, lookup.desired, lookup.u_desired)
 
 
+def _newest(waiting: dict[float, Any]) -> dict[float, Any]:
+    """The HELD_SCHEDULES newest entries of a stamp-keyed dict."""
+    return dict(sorted(waiting.items())[-HELD_SCHEDULES:])
+
+
 @dataclass(frozen=True)
 class _Pending:
+    """A joint state waiting for the schedule stamped ``needs`` (lockstep)."""
+
     stamp: float
     state: np.ndarray
     wall: float
+    needs: float
 
 
 class SafeController:
@@ -272,10 +311,18 @@ class SafeController:
         self._feet = tuple(c.name for c in model.contacts)
         upright = Statics(model).upright.wrenches
         self._upright_normal = np.array([upright[name][2] for name in self._feet])
-        self._gains = np.array(startup.gains, dtype=float)
-        self._desired = np.array(startup.desired, dtype=float)
-        self._efforts = np.array(startup.efforts, dtype=float)
-        self._desired_stamp: float | None = None
+        self._startup = Schedule(*(np.array(a, dtype=float) for a in (startup.gains, startup.desired, startup.efforts)))
+        self._gains = self._startup.gains.copy()
+        """The newest valid unstamped gains (in use at once; a desired state without stamped gains pairs with them)."""
+        self._stamped_gains: dict[float, np.ndarray] = {}
+        """Stamped gains waiting for their desired state."""
+        self._stamped_desired: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        """Desired states (x_d, u_d) waiting for their stamped gains."""
+        self._stamping = False
+        """Whether stamped gains were received: then every desired state waits for its own."""
+        self._held: list[tuple[float, Schedule]] = []
+        """Received schedules (stamp, schedule), oldest first, at most HELD_SCHEDULES."""
+        self._active = self._startup
         self._normal = np.full(len(self._feet), np.nan)  # nan: no valid wrench yet
         self._wrench_stamp = np.full(len(self._feet), np.nan)
         self._last_stamp: float | None = None
@@ -290,37 +337,58 @@ class SafeController:
 
     @property
     def schedule(self) -> Schedule:
-        """The gains, desired state and desired efforts in use."""
-        return Schedule(self._gains.copy(), self._desired.copy(), self._efforts.copy())
+        """The newest valid schedule held (gains, desired state, desired efforts)."""
+        latest = self._held[-1][1] if self._held else Schedule(self._gains, self._active.desired, self._active.efforts)
+        return Schedule(latest.gains.copy(), latest.desired.copy(), latest.efforts.copy())
 
     def on_gains(self, labels: Sequence[str], sizes: Sequence[int], data: Sequence[float], offset: int) -> Output:
-        """A gains message (layout labels and sizes, data, data offset)."""
+        """A gains message (layout labels and sizes, data, data offset); stamped gains wait for the
+        desired state of their stamp, unstamped ones pair with the next desired state."""
         try:
-            self._gains = match_gains(labels, sizes, data, offset, self._model.joint_names, self._model.state_names)
+            gains, stamp = match_gains(labels, sizes, data, offset, self._model.joint_names, self._model.state_names)
         except ConfigError as exc:
             return Output(None, (Problem(GAINS_REJECTED, f"kept the last valid gains: {exc}",
                                          values={"reason": str(exc)}),))
-        return Output(None, (Cleared(GAINS_REJECTED),))
+        events: list[Event] = [Cleared(GAINS_REJECTED)]
+        if stamp is None:  # a scheduler that does not stamp its gains: they apply at once
+            self._gains = gains
+            self._active = Schedule(gains, self._active.desired, self._active.efforts)
+            self._held = [(t, Schedule(gains, h.desired, h.efforts)) for t, h in self._held]
+            return Output(None, tuple(events))
+        self._stamping = True
+        if stamp in self._stamped_desired:
+            desired, efforts = self._stamped_desired.pop(stamp)
+            return self._hold(stamp, Schedule(gains, desired, efforts), events)
+        self._stamped_gains = _newest({**self._stamped_gains, stamp: gains})
+        return Output(None, tuple(events))
 
     def on_desired(self, stamp: float, names: Sequence[str], positions: Sequence[float],
                    velocities: Sequence[float], efforts: Sequence[float] = ()) -> Output:
-        """A desired state (x_d, and u_d in its efforts: none means zeros); commands a waiting
-        joint state it is stamped for."""
+        """A desired state (x_d, and u_d in its efforts: none means zeros), paired with its gains
+        into the schedule stamped ``stamp``; commands a waiting joint state it completes."""
         try:
             q, v = match_joint_state(names, positions, velocities, self._model.joint_names)
             u = match_efforts(names, efforts, self._model.joint_names)
         except ConfigError as exc:
             return Output(None, (Problem(DESIRED_REJECTED, f"kept the last valid desired state: {exc}",
                                          values={"reason": str(exc), "stamp": stamp}),))
-        self._desired = np.concatenate([q, v])
-        self._efforts = u
-        self._desired_stamp = stamp
         events: list[Event] = [Cleared(DESIRED_REJECTED)]
-        if self._pending is None or stamp < self._pending.stamp:
+        desired = np.concatenate([q, v])
+        if stamp in self._stamped_gains:
+            return self._hold(stamp, Schedule(self._stamped_gains.pop(stamp), desired, u), events)
+        if self._stamping:  # a stamping scheduler: its gains are on their way
+            self._stamped_desired = _newest({**self._stamped_desired, stamp: (desired, u)})
+            return Output(None, tuple(events))
+        return self._hold(stamp, Schedule(self._gains.copy(), desired, u), events)
+
+    def _hold(self, stamp: float, schedule: Schedule, events: list[Event]) -> Output:
+        """Keep a complete schedule; command a waiting joint state it completes."""
+        self._held = [(t, h) for t, h in self._held if t < stamp][-(HELD_SCHEDULES - 1):] + [(stamp, schedule)]
+        if self._pending is None or stamp < self._pending.needs:
             return Output(None, tuple(events))
         pending, self._pending = self._pending, None
         events.append(Cleared(SCHEDULE_LATE))
-        return self._command(pending.stamp, pending.state, events)
+        return self._command(pending.stamp, pending.state, self._schedule_until(pending.needs), events)
 
     def on_foot_wrench(self, foot: str, stamp: float, wrench: Sequence[float]) -> Output:
         """A foot's wrench (force xyz, torque xyz in its sensor frame) stamped ``stamp``."""
@@ -341,21 +409,26 @@ class SafeController:
         except ConfigError as exc:
             return Output(None, (Problem(JOINT_REJECTED, f"no command: {exc}",
                                          values={"reason": str(exc), "stamp": stamp}),))
-        if self._last_stamp is not None and stamp <= self._last_stamp:
+        previous = self._last_stamp
+        if previous is not None and stamp <= previous:
             return Output(None, (Problem(OUT_OF_ORDER, f"dropped a joint state stamped {stamp} (last used "
-                                         f"{self._last_stamp})", values={"stamp": stamp, "last": self._last_stamp}),))
+                                         f"{previous})", values={"stamp": stamp, "last": previous}),))
         self._last_stamp, self._last_clock, self._last_velocity = stamp, now if clock is None else clock, v
         events: list[Event] = [Cleared(JOINT_REJECTED), Cleared(OUT_OF_ORDER), Cleared(STALE)]
         state = np.concatenate([q, v])
+        if self._settings.mode == "realtime":
+            return self._command(stamp, state, self._fresh_schedule(stamp, events), events)
         if self._pending is not None:
-            self._pending = None
-            events.append(self._late(stamp, "a newer joint state arrived before the schedule"))
-        elif self._desired_stamp is not None and self._desired_stamp < stamp:
-            self._pending = _Pending(stamp, state, now)
+            waited, self._pending = self._pending, None
+            events.append(self._late(waited.stamp, "a newer joint state arrived before its schedule"))
+            return self._command(stamp, state, self._schedule_until(stamp), events)
+        if previous is None or not self._held:
+            return self._command(stamp, state, self._schedule_until(math.inf), events)
+        if self._held[-1][0] < previous:
+            self._pending = _Pending(stamp, state, now, previous)
             return Output(None, tuple(events))
-        elif self._desired_stamp is not None:
-            events.append(Cleared(SCHEDULE_LATE))
-        return self._command(stamp, state, events)
+        events.append(Cleared(SCHEDULE_LATE))
+        return self._command(stamp, state, self._schedule_until(previous), events)
 
     def tick(self, now: float, clock: float | None = None) -> Output:
         """The control-period timer at wall time ``now``: schedule timeout, stale detection, fallback."""
@@ -364,8 +437,8 @@ class SafeController:
             if now - self._pending.wall < settings.schedule_timeout:
                 return Output(None)
             pending, self._pending = self._pending, None
-            return self._command(pending.stamp, pending.state,
-                                 [self._late(pending.stamp, f"no desired state within {settings.schedule_timeout} s")])
+            return self._command(pending.stamp, pending.state, self._schedule_until(pending.needs),
+                                 [self._late(pending.stamp, f"no schedule within {settings.schedule_timeout} s")])
         if self._last_clock is None:
             return Output(None)
         age = (now if clock is None else clock) - self._last_clock
@@ -374,14 +447,38 @@ class SafeController:
         self._last_stamp = None
         velocity = self._last_velocity if age < settings.damping_periods * settings.control_period else None
         bounds = self._bounds(self._stale_normals(np.ones(len(self._feet), dtype=bool)))
-        tau = fallback_torque(settings.fallback, settings.damping, self._efforts, velocity, bounds)
+        tau = fallback_torque(settings.fallback, settings.damping, self._active.efforts, velocity, bounds)
         problem = Problem(STALE, f"no valid joint state for {age:.3f} s: {settings.fallback} fallback",
                           error=True, values={"age": age, "fallback": settings.fallback})
         return self._publish(tau, [problem])
 
+    def _schedule_until(self, stamp: float) -> Schedule:
+        """The newest held schedule stamped ≤ ``stamp`` (older ones are dropped); when every held
+        one is newer (a scheduler whose stamps are not joint-state stamps), the newest held."""
+        older = [i for i, (t, _) in enumerate(self._held) if t <= stamp]
+        if older:
+            self._active = self._held[older[-1]][1]
+            del self._held[: older[-1]]
+        elif self._held:
+            self._active = self._held[-1][1]
+            del self._held[:-1]
+        return self._active
+
+    def _fresh_schedule(self, stamp: float, events: list[Event]) -> Schedule:
+        """Realtime: the newest held schedule, or the startup one when it is too old (``schedule stale``)."""
+        settings = self._settings
+        newest = self._schedule_until(math.inf)
+        age = stamp - self._held[-1][0] if self._held else 0.0
+        if age <= settings.schedule_age_periods * settings.control_period:
+            events.append(Cleared(SCHEDULE_STALE))
+            return newest
+        events.append(Problem(SCHEDULE_STALE, f"newest schedule is {age:.3f} s older than the joint state: "
+                              "startup (no-push) schedule", values={"stamp": stamp, "age": age}))
+        return self._startup
+
     def _late(self, stamp: float, why: str) -> Problem:
-        return Problem(SCHEDULE_LATE, f"commanded the joint state of {stamp} with the latest schedule: {why}",
-                       values={"stamp": stamp, "desired_stamp": self._desired_stamp})
+        return Problem(SCHEDULE_LATE, f"commanded the joint state of {stamp} with the newest schedule held: {why}",
+                       values={"stamp": stamp})
 
     def _stale_normals(self, stale: np.ndarray) -> np.ndarray:
         """Each foot's normal force for the clip: the measured one, or for a ``stale`` foot the
@@ -392,7 +489,7 @@ class SafeController:
     def _bounds(self, normals: np.ndarray) -> np.ndarray:
         return foot_bounds(self._limit, self._levers, normals, self._settings.cop_margin)
 
-    def _command(self, stamp: float, state: np.ndarray, events: list[Event]) -> Output:
+    def _command(self, stamp: float, state: np.ndarray, schedule: Schedule, events: list[Event]) -> Output:
         timeout = self._settings.foot_load_timeout * self._settings.control_period
         with np.errstate(invalid="ignore"):
             stale = ~(np.abs(stamp - self._wrench_stamp) <= timeout + 1e-9)
@@ -405,8 +502,8 @@ class SafeController:
         else:
             events.append(Cleared(FOOT_STALE))
         with np.errstate(all="ignore"):
-            tau = control_torque(self._gains, state, self._desired, self._bounds(normals),
-                                 desired_effort=self._efforts)
+            tau = control_torque(schedule.gains, state, schedule.desired, self._bounds(normals),
+                                 desired_effort=schedule.efforts)
         return self._publish(tau, events)
 
     def _publish(self, tau: np.ndarray, events: list[Event]) -> Output:

@@ -92,6 +92,30 @@ def gain_labels(joints: tuple[str, ...], states: tuple[str, ...]) -> tuple[str, 
     return "efforts=" + ",".join(joints), "states=" + ",".join(states)
 
 
+STAMP_LABEL = "stamp_ns="
+"""Label prefix of a gains message's optional third layout dimension (size 1): the stamp, in
+whole nanoseconds, of the schedule the gains belong to (the desired state stamped the same)."""
+
+
+def stamp_seconds(sec: int, nanosec: int) -> float:
+    """A builtin_interfaces/Time (sec, nanosec) in seconds: the one conversion every node uses."""
+    return sec + nanosec * 1e-9
+
+
+def stamp_label(nanoseconds: int) -> str:
+    """The gains layout label of a schedule stamp (whole nanoseconds)."""
+    return f"{STAMP_LABEL}{int(nanoseconds)}"
+
+
+def parse_stamp_label(label: str) -> float:
+    """The stamp (s, as :func:`stamp_seconds` gives it) of a ``stamp_ns=<int>`` label."""
+    text = label[len(STAMP_LABEL):] if label.startswith(STAMP_LABEL) else ""
+    if not text.isdigit():
+        raise ConfigError(f"gains layout label {label!r} is not {STAMP_LABEL}<nanoseconds>")
+    nanoseconds = int(text)
+    return stamp_seconds(nanoseconds // 1_000_000_000, nanoseconds % 1_000_000_000)
+
+
 def parse_gain_labels(labels: tuple[str, str]) -> tuple[tuple[str, ...], tuple[str, ...]]:
     """Effort and state names from a gains message's layout labels."""
     names = []
