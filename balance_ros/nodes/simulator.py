@@ -161,7 +161,7 @@ class SimulatorNode(Node):
                 self._lock.notify_all()
 
     def _on_push(self, msg: WrenchStamped) -> None:
-        seconds = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        seconds = interfaces.stamp_seconds(msg.header.stamp.sec, msg.header.stamp.nanosec)
         w = msg.wrench
         with self._lock:
             outcome = self._engine.request(
