@@ -12,7 +12,7 @@ SHARE_DIRS = ('gain_tables', 'config', 'urdf', 'bags', 'launch')
 
 # Every executable of the package, one 'name = module:function' line each:
 # developer tools run from balance_ros.tools, ROS node executables (`ros2 run balance_ros <name>`)
-# from balance_ros.nodes.
+# from balance_ros.nodes.launcher (it catches shutdown signals before the node's imports).
 CONSOLE_SCRIPTS = [
     'balance-optimize = balance_ros.tools.optimize:main',
     'balance-report = balance_ros.tools.report:main',
@@ -21,17 +21,23 @@ CONSOLE_SCRIPTS = [
     'balance-params = balance_ros.tools.params:main',
     'balance-table = balance_ros.tools.table:main',
     'balance-reference-limits = balance_ros.tools.reference_limits:main',
-    'simulator = balance_ros.nodes.simulator:main',
-    'push_estimator = balance_ros.nodes.push_estimator:main',
-    'gain_scheduler = balance_ros.nodes.gain_scheduler:main',
-    'torque_controller = balance_ros.nodes.torque_controller:main',
-    'recorder = balance_ros.nodes.recorder:main',
-    'push_player = balance_ros.nodes.push_player:main',
+    'balance-bag = balance_ros.tools.bag:main',
+    'simulator = balance_ros.nodes.launcher:simulator',
+    'push_estimator = balance_ros.nodes.launcher:push_estimator',
+    'gain_scheduler = balance_ros.nodes.launcher:gain_scheduler',
+    'torque_controller = balance_ros.nodes.launcher:torque_controller',
+    'recorder = balance_ros.nodes.launcher:recorder',
+    'push_player = balance_ros.nodes.launcher:push_player',
+    'suite = balance_ros.nodes.launcher:suite',
 ]
 
 
 def share_data_files(*top_dirs: str) -> list[tuple[str, list[str]]]:
-    """Map each file under top_dirs to share/<PACKAGE>/<its directory>; absent or empty dirs give nothing."""
+    """
+    Map each file under top_dirs to share/<PACKAGE>/<its directory>.
+
+    Absent or empty dirs give nothing.
+    """
     entries = []
     for top in top_dirs:
         for directory, subdirs, files in os.walk(HERE / top):

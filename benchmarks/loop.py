@@ -1,4 +1,5 @@
-"""Closed-loop benchmark of the node suite over DDS, beside a bare rclpy baseline of the same run.
+"""
+Closed-loop benchmark of the node suite over DDS, beside a bare rclpy baseline of the same run.
 
 Prints (or with --json gives as one object):
   * ``baseline``: a bare rclpy round trip between two processes, the same message types
@@ -8,10 +9,18 @@ Prints (or with --json gives as one object):
     its effort command (measured by the simulator), p50 / p99, each also as a ratio to the
     baseline p99, and the lockstep real-time factor (sim time over wall time);
   * ``controller_only_*``: the same with the torque controller alone (startup gains);
+  * ``suite_1khz_single_threaded``, ``suite_1khz_container``,
+    ``suite_1khz_container_without_simulator``:
+    the 1 kHz suite again, its nodes on rclpy's SingleThreadedExecutor (the default is the
+    EventsExecutor), all in the one ``suite`` process, and all but the simulator in it; every
+    row has each process's CPU milliseconds per period (``cpu_ms_per_period``), the node-by-node
+    comparison of the executors;
   * ``realtime_1khz``: 60 s in real-time mode at 1 kHz (simulator against wall time, controller
     commanding every joint state at once): periods, late periods (no command by the next
     period boundary), latency p99;
-  * the estimator's accuracy on the three shipped push bags.
+  * ``estimator``: the estimator's accuracy on the three shipped push bags, and
+    ``estimator_realistic`` the same under config/profiles/realistic.yaml (the estimator set for
+    its sensors, the gain tables made for its actuation delay, gain_tables/sagittal_delay1_*).
 
     python benchmarks/loop.py [--json] [--quick]
 
@@ -25,18 +34,36 @@ from __future__ import annotations
 import argparse
 import json
 import math
+from pathlib import Path
 import sys
 import tempfile
-from pathlib import Path
 
 from balance_ros.core.io.run_analysis import RunSummary
+from balance_ros.core.model.push import PushKind
+from balance_ros.nodes.suite import DEFAULT_NODES
 from balance_ros.tools.demo import REPO, run_scenario
 
-BAGS = ("impulse_series", "constant_series", "mixed_sequence")
-TARGETS = {"real_time_factor_1khz": 1.0, "suite_p99_over_baseline_p99_1khz": 2.0, "late_period_fraction": 0.001,
-           "constant_size_error_pct": 5.0, "height_error_m": 0.05, "impulse_error_pct": 5.0,
-           "detection_delay_ms": 20.0}
-RATES = {"100hz": 0.01, "1khz": 0.001}
+BAGS = ('impulse_series', 'constant_series', 'mixed_sequence')
+TARGETS = {
+    'real_time_factor_1khz': 1.0, 'suite_p99_over_baseline_p99_1khz': 2.0, 'late_period_fraction':
+    0.001, 'constant_size_error_pct': 5.0, 'height_error_m': 0.05, 'impulse_error_pct': 5.0,
+    'detection_delay_ms': 20.0
+}
+RATES = {'100hz': 0.01, '1khz': 0.001}
+REALISTIC = REPO / 'config' / 'profiles' / 'realistic.yaml'
+DELAY_TABLES = {
+    kind: REPO / 'gain_tables' / f'sagittal_delay1_{kind.value}.json'
+    for kind in PushKind
+}
+"""The realistic profile's robot, and the tables optimised for its one period of actuation
+delay."""
+HOSTING = {
+    'single_threaded': {'executor': 'single'}, 'container': {'container': DEFAULT_NODES},
+    'container_without_simulator':
+    {'container': tuple(n for n in DEFAULT_NODES if n != 'simulator')}
+}
+"""The 1 kHz suite's other ways of running: each node on the SingleThreadedExecutor, all in one
+process, all but the simulator (the robot's stand-in) in one process."""
 REALTIME_SECONDS = 60.0
 ROUNDTRIP_SECONDS = 5.0
 WARMUP_SECONDS = 1.0
@@ -53,26 +80,28 @@ def estimator_accuracy(summary: RunSummary) -> dict[str, float]:
     constant = [e for e in summary.episodes if not e.impulsive]
     impulses = [e for e in summary.episodes if e.impulsive]
     return {
-        "constant_size_error_pct": 100 * _worst([e.size_error for e in constant]),
-        "impulse_error_pct": 100 * _worst([e.size_error for e in impulses]),
-        "height_error_m": _worst([e.height_error for e in summary.episodes]),
-        "detection_delay_ms": 1000 * _worst([e.detection_delay for e in summary.episodes]),
-        "pushes": len(summary.episodes),
-        "fell": summary.fell,
+        'constant_size_error_pct': 100 * _worst([e.size_error for e in constant]),
+        'impulse_error_pct': 100 * _worst([e.size_error for e in impulses]),
+        'height_error_m': _worst([e.height_error for e in summary.episodes]),
+        'detection_delay_ms': 1000 * _worst([e.detection_delay for e in summary.episodes]),
+        'pushes': len(summary.episodes),
+        'fell': summary.fell,
     }
 
 
 def loop_figures(summary: RunSummary) -> dict[str, float]:
     """Latency and real-time factor from the simulator's loop statistics."""
-    keys = ("latency_p50_ms", "latency_p99_ms", "latency_max_ms", "real_time_factor")
+    keys = ('latency_p50_ms', 'latency_p99_ms', 'latency_max_ms', 'real_time_factor')
     return {k: summary.loop.get(k, math.nan) for k in keys}
 
 
 def roundtrip(period: float, seconds: float, joints: int = 2) -> dict[str, float]:
-    """Bare rclpy round trip: this process publishes a JointState every ``period`` s and times
-    the Float64MultiArray an echo process answers with (suite QoS), p50 / p99 in ms over
-    ``seconds`` after WARMUP_SECONDS."""
-    import os
+    """
+    Bare rclpy round trip: this process publishes a JointState every ``period`` s.
+
+    And times the Float64MultiArray an echo process answers with (suite QoS), p50 / p99 in ms over
+    ``seconds`` after WARMUP_SECONDS.
+    """
     import subprocess
     import time
 
@@ -82,14 +111,14 @@ def roundtrip(period: float, seconds: float, joints: int = 2) -> dict[str, float
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
-    from balance_ros.nodes.common import RELIABLE
-    from balance_ros.tools.demo import _private_domain
+    from balance_ros.nodes.common import RELIABLE, use_dds_profile
+    from balance_ros.tools.domain import isolate
 
-    env = {**os.environ, "ROS_DOMAIN_ID": _private_domain(), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
-    echo = subprocess.Popen([sys.executable, __file__, "--echo"], env=env)
-    os.environ.update(ROS_DOMAIN_ID=env["ROS_DOMAIN_ID"], ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    isolate()
+    use_dds_profile()  # the suite's DDS profile, inherited by the echo process
+    echo = subprocess.Popen([sys.executable, __file__, '--echo'])
     rclpy.init()
-    node = rclpy.create_node("roundtrip_robot")
+    node = rclpy.create_node('roundtrip_robot')
     sent: dict[int, float] = {}
     latencies: list[float] = []
 
@@ -98,17 +127,18 @@ def roundtrip(period: float, seconds: float, joints: int = 2) -> dict[str, float
         if started is not None:
             latencies.append(time.perf_counter() - started)
 
-    publisher = node.create_publisher(JointState, "/joint_states", RELIABLE)
-    node.create_subscription(Float64MultiArray, "/effort_controller/commands", on_reply, RELIABLE)
+    publisher = node.create_publisher(JointState, '/joint_states', RELIABLE)
+    node.create_subscription(Float64MultiArray, '/effort_controller/commands', on_reply, RELIABLE)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
         deadline = time.monotonic() + 60.0
-        while publisher.get_subscription_count() < 1 or node.count_publishers("/effort_controller/commands") < 1:
+        while publisher.get_subscription_count() < 1 or node.count_publishers(
+                '/effort_controller/commands') < 1:
             executor.spin_once(timeout_sec=0.05)
             if time.monotonic() > deadline:
-                raise RuntimeError("the echo process did not connect")
-        names = [f"joint_{i}" for i in range(joints)]
+                raise RuntimeError('the echo process did not connect')
+        names = [f'joint_{i}' for i in range(joints)]
         warmup = int(WARMUP_SECONDS / period)
         count = warmup + int(seconds / period)
         next_send = time.perf_counter()
@@ -117,7 +147,8 @@ def roundtrip(period: float, seconds: float, joints: int = 2) -> dict[str, float
                 latencies.clear()
             msg = JointState(name=names, position=[float(k)] * joints, velocity=[0.0] * joints,
                              effort=[0.0] * joints)
-            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(k * round(period * 1e9), 1_000_000_000)
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(k * round(period * 1e9),
+                                                                    1_000_000_000)
             sent[k] = time.perf_counter()
             publisher.publish(msg)
             next_send += period
@@ -132,12 +163,16 @@ def roundtrip(period: float, seconds: float, joints: int = 2) -> dict[str, float
         echo.terminate()
         echo.wait(timeout=10)
     values = np.array(latencies) * 1e3
-    return {"p50_ms": float(np.percentile(values, 50)), "p99_ms": float(np.percentile(values, 99)),
-            "samples": int(values.size), "lost": int(len(sent))}
+    return {'p50_ms': float(np.percentile(values, 50)), 'p99_ms': float(np.percentile(values, 99)),
+            'samples': int(values.size), 'lost': int(len(sent))}
 
 
 def echo() -> None:
-    """The baseline's other process: answers every JointState with a Float64MultiArray (its first position)."""
+    """
+    Run the baseline's other process.
+
+    It answers every JointState with a Float64MultiArray (its first position).
+    """
     import rclpy
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
@@ -145,10 +180,11 @@ def echo() -> None:
     from balance_ros.nodes.common import RELIABLE
 
     rclpy.init()
-    node = rclpy.create_node("roundtrip_controller")
-    publisher = node.create_publisher(Float64MultiArray, "/effort_controller/commands", RELIABLE)
-    node.create_subscription(JointState, "/joint_states",
-                             lambda msg: publisher.publish(Float64MultiArray(data=[msg.position[0], 0.0])), RELIABLE)
+    node = rclpy.create_node('roundtrip_controller')
+    publisher = node.create_publisher(Float64MultiArray, '/effort_controller/commands', RELIABLE)
+    node.create_subscription(
+        JointState, '/joint_states',
+        lambda msg: publisher.publish(Float64MultiArray(data=[msg.position[0], 0.0])), RELIABLE)
     try:
         rclpy.spin(node)
     except BaseException:  # terminated by the benchmark
@@ -157,36 +193,52 @@ def echo() -> None:
 
 def run(quick: bool, workdir: Path) -> dict[str, object]:
     """Every measurement; returns the result object."""
-    result: dict[str, object] = {"baseline": {}, "estimator": {}}
+    result: dict[str, object] = {'baseline': {}, 'estimator': {}, 'estimator_realistic': {}}
     for name, period in RATES.items():
-        print(f"baseline round trip: {name}", file=sys.stderr)
-        result["baseline"][f"roundtrip_{name}"] = roundtrip(period, ROUNDTRIP_SECONDS)
-    latency_bag = REPO / "bags" / "mixed_sequence"
-    for name, period in RATES.items():
-        for scheduled in (True, False):
-            label = f"{'suite' if scheduled else 'controller_only'}_{name}"
-            print(f"latency run: {label}", file=sys.stderr)
-            _, summary, problems = run_scenario(
-                latency_bag, workdir / label, tail=0.5, timeout=900.0,
-                common={"control_period": period}, scheduled=scheduled)
-            figures = loop_figures(summary)
-            baseline = result["baseline"][f"roundtrip_{name}"]["p99_ms"]
-            result[label] = {**figures, "p99_over_baseline_p99": figures["latency_p99_ms"] / baseline,
-                             "problems": problems}
-    print("real-time run: 60 s at 1 kHz", file=sys.stderr)
+        print(f'baseline round trip: {name}', file=sys.stderr)
+        result['baseline'][f'roundtrip_{name}'] = roundtrip(period, ROUNDTRIP_SECONDS)
+    latency_bag = REPO / 'bags' / 'mixed_sequence'
+    runs = [(f"{'suite' if scheduled else 'controller_only'}_{name}", period,
+             {'scheduled': scheduled}) for name, period in RATES.items()
+            for scheduled in (True, False)]
+    runs += [(f'suite_1khz_{label}', RATES['1khz'], hosting) for label, hosting in HOSTING.items()]
+    for label, period, options in runs:
+        print(f'latency run: {label}', file=sys.stderr)
+        cpu: dict[str, float] = {}
+        _, summary, problems = run_scenario(latency_bag, workdir / label, tail=0.5, timeout=900.0,
+                                            common={'control_period': period}, cpu=cpu, **options)
+        figures = loop_figures(summary)
+        baseline = result['baseline'][
+            f"roundtrip_{'1khz' if period == RATES['1khz'] else '100hz'}"]['p99_ms']
+        periods = summary.loop.get('periods', math.nan)
+        result[label] = {
+            **figures, 'p99_over_baseline_p99': figures['latency_p99_ms'] / baseline,
+            'cpu_ms_per_period': {node: 1e3 * seconds / periods
+                                  for node, seconds in cpu.items()}, 'problems': problems
+        }
+    print('real-time run: 60 s at 1 kHz', file=sys.stderr)
     bag_seconds = _bag_seconds(latency_bag)
-    _, summary, problems = run_scenario(
-        latency_bag, workdir / "realtime_1khz", tail=max(0.5, REALTIME_SECONDS - bag_seconds), timeout=900.0,
-        common={"control_period": RATES["1khz"]}, mode="realtime")
+    _, summary, problems = run_scenario(latency_bag, workdir / 'realtime_1khz',
+                                        tail=max(0.5, REALTIME_SECONDS - bag_seconds),
+                                        timeout=900.0, common={'control_period':
+                                                               RATES['1khz']}, mode='realtime')
     loop = summary.loop
-    result["realtime_1khz"] = {"periods": loop.get("periods", math.nan), "late_periods": loop.get("late_periods", math.nan),
-                               "latency_p99_ms": loop.get("latency_p99_ms", math.nan), "fell": summary.fell,
-                               "problems": problems}
+    result['realtime_1khz'] = {
+        'periods': loop.get('periods', math.nan), 'late_periods':
+        loop.get('late_periods', math.nan), 'latency_p99_ms': loop.get('latency_p99_ms', math.nan),
+        'fell': summary.fell, 'problems': problems
+    }
     for bag in BAGS[-1:] if quick else BAGS:
-        print(f"estimator run: {bag}", file=sys.stderr)
-        _, summary, problems = run_scenario(REPO / "bags" / bag, workdir / bag, tail=3.0, timeout=900.0)
-        result["estimator"][bag] = {**estimator_accuracy(summary), "problems": problems}
-    result["targets"] = TARGETS
+        print(f'estimator run: {bag}', file=sys.stderr)
+        _, summary, problems = run_scenario(REPO / 'bags' / bag, workdir / bag, tail=3.0,
+                                            timeout=900.0)
+        result['estimator'][bag] = {**estimator_accuracy(summary), 'problems': problems}
+        print(f'estimator run under the realistic profile: {bag}', file=sys.stderr)
+        _, summary, problems = run_scenario(REPO / 'bags' / bag, workdir / f'{bag}_realistic',
+                                            tail=3.0, timeout=900.0, tables=DELAY_TABLES,
+                                            profile=REALISTIC)
+        result['estimator_realistic'][bag] = {**estimator_accuracy(summary), 'problems': problems}
+    result['targets'] = TARGETS
     return result
 
 
@@ -200,33 +252,55 @@ def _bag_seconds(bag: Path) -> float:
 def print_table(result: dict[str, object]) -> None:
     """Readable tables of the result."""
     print(f"\n{'round trip':<26}{'p50 ms':>9}{'p99 ms':>9}")
-    for label, row in result["baseline"].items():
+    for label, row in result['baseline'].items():
         print(f"{label:<26}{row['p50_ms']:9.2f}{row['p99_ms']:9.2f}")
-    print(f"\n{'loop':<26}{'p50 ms':>9}{'p99 ms':>9}{'max ms':>9}{'p99/base':>9}{'RTF':>7}")
-    for label in (f"{who}_{rate}" for rate in RATES for who in ("suite", "controller_only")):
+    print(
+        f"\n{'loop':<30}{'p50 ms':>9}{'p99 ms':>9}{'max ms':>9}{'p99/base':>9}{'RTF':>7}  CPU ms "
+        'per period'
+    )
+    labels = [f'{who}_{rate}' for rate in RATES for who in ('suite', 'controller_only')]
+    for label in labels + [f'suite_1khz_{hosting}' for hosting in HOSTING]:
         row = result[label]
-        print(f"{label:<26}{row['latency_p50_ms']:9.2f}{row['latency_p99_ms']:9.2f}"
-              f"{row['latency_max_ms']:9.2f}{row['p99_over_baseline_p99']:9.2f}{row['real_time_factor']:7.2f}")
-    rt = result["realtime_1khz"]
-    print(f"\nrealtime_1khz: {rt['periods']:.0f} periods, {rt['late_periods']:.0f} late, p99 {rt['latency_p99_ms']:.2f} ms")
-    print(f"\n{'estimator':<18}{'pushes':>7}{'const %':>9}{'impulse %':>10}{'height m':>10}{'delay ms':>9}  fell")
-    for bag, row in result["estimator"].items():
-        print(f"{bag:<18}{row['pushes']:7d}{row['constant_size_error_pct']:9.2f}{row['impulse_error_pct']:10.2f}"
-              f"{row['height_error_m']:10.4f}{row['detection_delay_ms']:9.1f}  {row['fell']}")
-    print("\ntargets: " + ", ".join(f"{k} {v}" for k, v in TARGETS.items()))
+        cpu = row['cpu_ms_per_period']
+        print(
+            f"{label:<30}{row['latency_p50_ms']:9.2f}{row['latency_p99_ms']:9.2f}"
+            f"{row['latency_max_ms']:9.2f}{row['p99_over_baseline_p99']:9.2f}"
+            f"{row['real_time_factor']:7.2f}  total {sum(cpu.values()):.2f}: "
+            + ', '.join(f'{node} {ms:.2f}' for node, ms in cpu.items()))
+    rt = result['realtime_1khz']
+    print(
+        f"\nrealtime_1khz: {rt['periods']:.0f} periods, {rt['late_periods']:.0f} late, p99 "
+        f"{rt['latency_p99_ms']:.2f} ms"
+    )
+    print(f"\n{'estimator':<18}{'pushes':>7}{'const %':>9}{'impulse %':>10}{'height m':>10}"
+          f"{'delay ms':>9}  fell")
+    for section, suffix in (('estimator', ''), ('estimator_realistic', ' (R)')):
+        for bag, row in result[section].items():
+            print(
+                f"{bag + suffix:<18}{row['pushes']:7d}{row['constant_size_error_pct']:9.2f}"
+                f"{row['impulse_error_pct']:10.2f}{row['height_error_m']:10.4f}"
+                f"{row['detection_delay_ms']:9.1f}  {row['fell']}")
+    print(
+        '(R): under config/profiles/realistic.yaml, the estimator set for its sensors, the delay1 '
+        'tables'
+    )
+    print('\ntargets: ' + ', '.join(f'{k} {v}' for k, v in TARGETS.items()))
 
 
 def main(argv: list[str] | None = None) -> int:
     """Command-line entry point."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--json", action="store_true", help="print one JSON object instead of tables")
-    parser.add_argument("--quick", action="store_true", help="estimator accuracy on the mixed bag only")
-    parser.add_argument("--echo", action="store_true", help=argparse.SUPPRESS)  # the baseline's echo process
+    parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
+    parser.add_argument('--json', action='store_true',
+                        help='print one JSON object instead of tables')
+    parser.add_argument('--quick', action='store_true',
+                        help='estimator accuracy on the mixed bag only')
+    parser.add_argument('--echo', action='store_true',
+                        help=argparse.SUPPRESS)  # the baseline's echo process
     args = parser.parse_args(argv)
     if args.echo:
         echo()
         return 0
-    with tempfile.TemporaryDirectory(prefix="balance_loop_") as workdir:
+    with tempfile.TemporaryDirectory(prefix='balance_loop_') as workdir:
         result = run(args.quick, Path(workdir))
     if args.json:
         print(json.dumps(result, default=float))
@@ -235,5 +309,5 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     sys.exit(main())

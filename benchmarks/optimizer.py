@@ -1,4 +1,5 @@
-"""Optimizer benchmark: SciPy SLSQP against SNOPT on the same sagittal table entries.
+"""
+Optimizer benchmark: SciPy SLSQP against SNOPT on the same sagittal table entries.
 
     python benchmarks/optimizer.py [--json] [--config FILE] [--solvers slsqp snopt]
 
@@ -12,20 +13,22 @@ whether it recovers by the paper's and the physical criterion.
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
 import json
+from pathlib import Path
 import sys
 import time
-from dataclasses import replace
-from pathlib import Path
 from typing import Any
 
 from balance_ros.core.errors import BalanceError
 from balance_ros.core.model.push import Push, PushKind
 from balance_ros.core.optimization.config import load_optimize_config
-from balance_ros.core.optimization.optimize import SOLVERS, gain_bounds, make_problem, optimize_entry
+from balance_ros.core.optimization.optimize import (
+    gain_bounds, make_problem, optimize_entry, SOLVERS,
+)
 
-CONFIG = Path(__file__).resolve().parent.parent / "config" / "optimize_sagittal.yaml"
-HEAD = "head"
+CONFIG = Path(__file__).resolve().parent.parent / 'config' / 'optimize_sagittal.yaml'
+HEAD = 'head'
 ENTRIES: tuple[tuple[PushKind, float, str | float, float], ...] = (
     (PushKind.IMPULSE, 4.0, HEAD, 0.0),
     (PushKind.IMPULSE, 10.0, HEAD, 0.0),
@@ -44,21 +47,26 @@ def run(config_path: Path, solvers: list[str]) -> list[dict[str, Any]]:
     problems = config.problems()
     model = problems.model
     head = model.head_height()
-    bounds = gain_bounds(problems.lqr(Push(PushKind.IMPULSE, 0.0, head, 0.0)), config.optimizer.gain_bound_factor)
+    bounds = gain_bounds(problems.lqr(Push(PushKind.IMPULSE, 0.0, head, 0.0)),
+                         config.optimizer.gain_bound_factor)
     rows = []
     for kind, size, height, direction in ENTRIES:
         push = Push(kind, size, head if height == HEAD else float(height), direction)
         desired, effort, _ = problems.equilibrium(push)
-        problem = make_problem(problems, push, desired, effort, config.optimizer.constant_initial_states)
+        problem = make_problem(problems, push, desired, effort,
+                               config.optimizer.constant_initial_states)
         seed = problems.lqr(push)
-        problems.objective(problem.point.joint_id, problem.starts.shape[1])  # warm the compiled rollout
+        problems.objective(problem.point.joint_id,
+                           problem.starts.shape[1])  # warm the compiled rollout
         for solver in solvers:
             started = time.perf_counter()
-            result = optimize_entry(problems, problem, seed, bounds, replace(config.optimizer, solver=solver))
+            result = optimize_entry(problems, problem, seed, bounds,
+                                    replace(config.optimizer, solver=solver))
             rows.append({
-                "kind": kind.value, "size": size, "height": round(push.height, 4), "direction": direction,
-                "solver": solver, "cost": result.cost, "seconds": time.perf_counter() - started,
-                "paper": result.verdict.paper, "physical": result.verdict.physical,
+                'kind': kind.value, 'size': size, 'height': round(push.height,
+                                                                  4), 'direction': direction,
+                'solver': solver, 'cost': result.cost, 'seconds': time.perf_counter() - started,
+                'paper': result.verdict.paper, 'physical': result.verdict.physical,
             })
     return rows
 
@@ -67,7 +75,8 @@ def summary(rows: list[dict[str, Any]]) -> dict[str, dict[str, float]]:
     """Per solver: total seconds, total cost and entries recovered by each criterion."""
     totals: dict[str, dict[str, float]] = {}
     for row in rows:
-        total = totals.setdefault(row["solver"], {"seconds": 0.0, "cost": 0.0, "paper": 0, "physical": 0})
+        total = totals.setdefault(row['solver'],
+                                  {'seconds': 0.0, 'cost': 0.0, 'paper': 0, 'physical': 0})
         for key in total:
             total[key] += row[key]
     return totals
@@ -75,40 +84,47 @@ def summary(rows: list[dict[str, Any]]) -> dict[str, dict[str, float]]:
 
 def format_table(rows: list[dict[str, Any]], solvers: list[str]) -> str:
     """Entries down, solvers across: cost, seconds and recovered (P: paper, F: physical foot)."""
-    head = f"{'kind':<9}{'size':>6}{'height':>8}{'dir':>6}  " + "".join(f"{s:<28}" for s in solvers)
-    lines = [head, " " * 31 + "cost      time    recovers  " * len(solvers)]
+    head = f"{'kind':<9}{'size':>6}{'height':>8}{'dir':>6}  " + ''.join(f'{s:<28}'
+                                                                        for s in solvers)
+    lines = [head, ' ' * 31 + 'cost      time    recovers  ' * len(solvers)]
     for i in range(0, len(rows), len(solvers)):
         group = rows[i:i + len(solvers)]
         first = group[0]
-        cells = "".join(f"{r['cost']:<10.3f}{r['seconds']:5.2f} s  {'P' if r['paper'] else '-'}"
+        cells = ''.join(f"{r['cost']:<10.3f}{r['seconds']:5.2f} s  {'P' if r['paper'] else '-'}"
                         f"{'F' if r['physical'] else '-'}{'':8}" for r in group)
-        lines.append(f"{first['kind']:<9}{first['size']:>6g}{first['height']:>8.3f}{first['direction']:>6.2f}  {cells}")
+        lines.append(
+            f"{first['kind']:<9}{first['size']:>6g}{first['height']:>8.3f}"
+            f"{first['direction']:>6.2f}  {cells}"
+        )
     totals = summary(rows)
-    lines.append(f"{'total':<29}  " + "".join(
-        f"{totals[s]['cost']:<10.3f}{totals[s]['seconds']:5.1f} s  {totals[s]['paper']:.0f}P {totals[s]['physical']:.0f}F{'':5}"
+    lines.append(f"{'total':<29}  " + ''.join(
+        f"{totals[s]['cost']:<10.3f}{totals[s]['seconds']:5.1f} s  {totals[s]['paper']:.0f}P "
+        f"{totals[s]['physical']:.0f}F{'':5}"
         for s in solvers))
-    return "\n".join(lines)
+    return '\n'.join(lines)
 
 
 def main(argv: list[str] | None = None) -> int:
     """Command-line entry point."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
-    parser.add_argument("--config", type=Path, default=CONFIG, help="optimisation config (default: the sagittal one)")
-    parser.add_argument("--solvers", nargs="+", choices=sorted(SOLVERS), default=sorted(SOLVERS),
-                        help="solvers to compare (default: all)")
+    parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
+    parser.add_argument('--json', action='store_true',
+                        help='print one JSON object instead of a table')
+    parser.add_argument('--config', type=Path, default=CONFIG,
+                        help='optimisation config (default: the sagittal one)')
+    parser.add_argument('--solvers', nargs='+', choices=sorted(SOLVERS), default=sorted(SOLVERS),
+                        help='solvers to compare (default: all)')
     args = parser.parse_args(argv)
     try:
         rows = run(args.config, args.solvers)
     except BalanceError as exc:
-        print(f"optimizer.py: {exc}", file=sys.stderr)
+        print(f'optimizer.py: {exc}', file=sys.stderr)
         return 2
     if args.json:
-        print(json.dumps({"entries": rows, "totals": summary(rows)}, indent=2))
+        print(json.dumps({'entries': rows, 'totals': summary(rows)}, indent=2))
     else:
         print(format_table(rows, args.solvers))
     return 0
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     sys.exit(main())

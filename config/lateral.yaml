@@ -2,6 +2,7 @@
 # from the settings classes in balance_ros/core and config/models/lateral.yaml; edit those, then regenerate.
 # Relative paths are relative to the package share directory (the repository when run
 # from a checkout), except the recorder's output, which is relative to the working directory.
+# [dynamic]: the node applies a change at run time (ros2 param set); the others are read-only.
 
 /**:
   ros__parameters:
@@ -15,43 +16,51 @@ simulator:
   ros__parameters:
     physics_dt: 0.001  # physics step (s); control_period must be an integer multiple
     mode: lockstep  # 'lockstep': each period wait for the controller's command; 'realtime': step against wall time
-    lockstep_timeout: 1.0  # wall seconds to wait for a command before applying the last one ('controller late')
+    lockstep_timeout: 1.0  # [dynamic] wall seconds to wait for a command before applying the last one ('controller late')
     # initial_positions: []  (unset) rest posture at start and on reset (rad or m), one per joint in `joints` order, every foot on the ground; empty: upright
-    duration: 0.0  # stop after this much sim time (s) and exit; 0: run until stopped
+    duration: 0.0  # [dynamic] stop after this much sim time (s) and exit; 0: run until stopped
     min_subscribers: 1  # the run starts once /joint_states has this many matched subscribers (in lockstep also the commands a publisher): 3 for estimator, controller and recorder, so none misses the start
     latency_window: 1000  # periods in the rolling latency and real-time-factor statistics
+    profile: ''  # robot profile file (config/profiles/*.yaml: sensor noise, actuation delay, model error), absolute or relative to the package share directory; empty: the ideal robot
 
 push_estimator:
   ros__parameters:
-    observer_gain: 200.0  # bandwidth K_o (1/s) of the momentum observers: residuals follow the push with time constant 1/K_o
-    onset_threshold: 5.0  # estimated push force (N) at which a push starts
-    release_threshold: 2.5  # estimated push force (N) below which a push ends (at most onset_threshold)
-    impulse_max_duration: 0.15  # a push that ends within this time (s) of its onset is an impulse, a longer one is constant
-    max_gap: 0.1  # longest time (s) between two updates; after a longer gap (or a jump back in time) the observers restart
-    wrench_window: 0.001  # the foot wrenches are readings averaged over this time (s) before their stamp: the simulator's physics_dt (its readings are its last physics step); 0 for instantaneous sensors
+    observer_gain: 200.0  # bandwidth K_o (1/s) of the generalized momentum observer: its residual follows the push with time constant 1/K_o
+    force_drift: 30.0  # how fast (N/sqrt(s), a random walk's intensity) the linear momentum filter lets the push force change: higher follows pushes faster and passes more sensor noise; it matters only with sensor noise
+    position_noise_revolute: 0.0  # std (rad) of the noise of a revolute joint's position reading (0: exact readings)
+    position_noise_prismatic: 0.0  # std (m) of the noise of a prismatic joint's position reading (0: exact readings)
+    velocity_noise_revolute: 0.0  # std (rad/s) of the noise of a revolute joint's velocity reading (0: exact readings)
+    velocity_noise_prismatic: 0.0  # std (m/s) of the noise of a prismatic joint's velocity reading (0: exact readings)
+    tare_time: 5.0  # time constant (s) with which the residuals' offset (F/T bias, model error) is learnt while no push runs and subtracted (a plain mean over the first tare_time after a start)
+    onset_sigmas: 4.0  # [dynamic] the onset and release thresholds rise, in proportion, so that a push starts only above this many times the rms of the estimated force while no push runs (its measured noise; 0: off; with exact readings the rms is 0)
+    onset_threshold: 5.0  # [dynamic] estimated push force (N) at which a push starts
+    release_threshold: 2.5  # [dynamic] estimated push force (N) below which a push ends (at most onset_threshold)
+    impulse_max_duration: 0.15  # [dynamic] a push that ends within this time (s) of its onset is an impulse, a longer one is constant
+    max_gap: 0.1  # [dynamic] longest time (s) between two updates; after a longer gap (or a jump back in time) the observers restart (at least control_period)
+    wrench_window: 0.001  # the foot wrenches are readings averaged over this time (s) before their stamp: the simulator's physics_dt (its readings are its last physics step); 0 for instantaneous sensors (at most control_period)
     contact_threshold: 5.0  # a foot is on the ground while its measured normal force (N) is above this; the base is placed on such a foot (the push contact if it is down)
 
 gain_scheduler:
   ros__parameters:
     impulse_table: gain_tables/lateral_impulse.json  # gain table of impulsive pushes, absolute or relative to the package share directory (default gain_tables/sagittal_impulse.json)
     constant_table: gain_tables/lateral_constant.json  # gain table of constant pushes, absolute or relative to the package share directory (default gain_tables/sagittal_constant.json)
-    impulse_hold: 10.0  # after an impulse ends, keep its gains this long (s): the paper's 'last detected push'; long enough for the slowest recovery in the tables (switching to the no-push gains mid-recovery can topple a robot that the impulse gains would have brought back)
-    running_table: impulse  # table while a push runs and is not yet classified: 'impulse' (the impulse table at the force's 0.1 s impulse; the constant table is optimised to start from there) or 'constant' (the constant table at the current force: better for constant pushes, ruinous for impulses)
-    rest_height: 1.314  # height (m) whose size-0 impulse gains are used when no push is known (default: the sagittal head, as the torque controller's startup gains) (default 1.4918)
+    impulse_hold: 10.0  # [dynamic] after an impulse ends, keep its gains this long (s): the paper's 'last detected push'; long enough for the slowest recovery in the tables (switching to the no-push gains mid-recovery can topple a robot that the impulse gains would have brought back)
+    running_table: impulse  # [dynamic] table while a push runs and is not yet classified: 'impulse' (the impulse table at the running impulse's size: the larger of force x 0.1 s and the impulse so far) or 'constant' (the constant table at the current force: better for constant pushes, ruinous for impulses)
+    rest_height: 1.314  # [dynamic] height (m) whose size-0 impulse gains are used when no push is known (default: the sagittal head, as the torque controller's startup gains) (default 1.4918)
 
 torque_controller:
   ros__parameters:
     startup_table: gain_tables/lateral_impulse.json  # gain table whose no-push entry (size 0 at the head) is used until the scheduler's gains and desired state arrive; absolute or relative to the package share directory (default gain_tables/sagittal_impulse.json)
-    stale_periods: 5  # no valid joint state for this many control periods (ROS clock: sim time under use_sim_time) → fallback
+    stale_periods: 5  # [dynamic] no valid joint state for this many control periods (ROS clock: sim time under use_sim_time) → fallback
     mode: lockstep  # 'lockstep': command the joint state of t_k+1 with the schedule computed from t_k (one hop, deterministic); 'realtime': command every joint state at once with the newest schedule
-    schedule_timeout: 0.5  # lockstep: wall seconds to wait for the schedule of the previous joint state before commanding with the newest held (default 0.05)
-    schedule_age_periods: 10  # realtime: a schedule stamped more than this many control periods before the joint state is stale; the startup (no-push) schedule is used instead
-    cop_margin: 0.95  # each foot's joints are clipped to this margin x min(effort limit, sole lever x the foot's measured normal force)
-    foot_load_timeout: 5  # a foot wrench stamped more than this many control periods from the joint state is stale
-    stale_foot_load: 0.5  # while a foot's wrench is stale, its clip assumes this fraction of its upright normal force (never more than its last valid one)
-    fallback: damping  # command while joint states are stale: 'damping' or 'zero'
-    damping: 20.0  # damping gain D (N m s/rad) of the fallback tau = u_d - D v_last
-    damping_periods: 20  # the damping fallback uses the last valid velocity until it is this many control periods old (wall time), then commands the desired efforts u_d alone
+    schedule_timeout: 0.5  # [dynamic] lockstep: wall seconds to wait for the schedule of the previous joint state and each foot's wrench of its own stamp before commanding with the newest held (default 0.05)
+    schedule_age_periods: 10  # [dynamic] realtime: a schedule stamped more than this many control periods before the joint state is stale; the startup (no-push) schedule is used instead
+    cop_margin: 0.95  # [dynamic] each foot's joints are clipped to this margin x min(effort limit, sole lever x the foot's measured normal force)
+    foot_load_timeout: 5  # [dynamic] a foot wrench stamped more than this many control periods from the joint state is stale
+    stale_foot_load: 0.5  # [dynamic] while a foot's wrench is stale, its clip assumes this fraction of its upright normal force (never more than its last valid one)
+    fallback: damping  # [dynamic] command while joint states are stale: 'damping' or 'zero'
+    damping: 20.0  # [dynamic] damping gain D (N m s/rad) of the fallback tau = u_d - D v_last
+    damping_periods: 20  # [dynamic] the damping fallback uses the last valid velocity until it is this many control periods old (wall time), then commands the desired efforts u_d alone (at least stale_periods)
 
 recorder:
   ros__parameters:
@@ -65,6 +74,7 @@ push_player:
     topic: /push/request  # topic of the requests, in the bag and published
     start_delay: 1.0  # sim seconds from the start (the first /clock seen with a subscriber present) to the scenario's time zero
     lead_time: 0.5  # publish each request this many sim seconds before its stamp
-    exit_when_done: true  # exit (code 0) once the last request's stamp plus tail has passed
+    exit_when_done: true  # [dynamic] exit (code 0) once the last request's stamp plus tail has passed
     tail: 0.0  # sim seconds to keep running after the last request's stamp
-    wait_timeout: 5.0  # wall seconds of waiting for a subscriber and /clock before reporting it (the player keeps waiting)
+    wait_timeout: 5.0  # [dynamic] wall seconds of waiting for the subscribers and /clock before reporting it (the player keeps waiting)
+    min_subscribers: 1  # [dynamic] the playback starts once the topic has this many matched subscribers: 2 for the simulator and a recorder, so the bag of the run holds every request

@@ -1,23 +1,36 @@
-"""Shared pytest setup: DDS isolation per test process and the repository path.
+"""
+Shared pytest setup: DDS isolation per test process and the repository path.
 
 Test runs on the same machine (parallel sessions, CI, xdist workers) must never discover each
-other's ROS 2 participants, so every pytest process keeps DDS traffic on localhost and picks its
-own ROS_DOMAIN_ID from its pid. This happens in pytest_configure, before any test module can
+other's ROS 2 participants, so every pytest process keeps DDS traffic on localhost and claims
+its own ROS_DOMAIN_ID (balance_ros.tools.domain: a lock file per domain, which no other live
+balance_ros process holds). This happens in pytest_configure, before any test module can
 import rclpy or create a context.
 """
-import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import pytest
 
-# With discovery restricted to localhost, Fast DDS accepts domain ids 0..101 on Linux.
-MAX_DOMAIN_ID = 101
+if TYPE_CHECKING:
+    from balance_ros.core.model.robot import RobotModel
 
 
 def pytest_configure(config: pytest.Config) -> None:
-    """Give this test process its own ROS domain (1..101) and keep discovery on localhost."""
-    os.environ['ROS_DOMAIN_ID'] = str(1 + os.getpid() % MAX_DOMAIN_ID)
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    """
+    Give this test process its own ROS domain (balance_ros.tools.domain: 1..101, locked).
+
+    Keep discovery on localhost, and load the nodes' Fast DDS profile.
+    """
+    from balance_ros.nodes.common import use_dds_profile
+    from balance_ros.tools.domain import isolate
+
+    isolate()
+    use_dds_profile()  # the test's own peers use the nodes' DDS profile too
+    # The ament lint tests' markers (test_flake8.py, test_pep257.py), as ament_lint registers them.
+    config.addinivalue_line('markers', 'linter: marks the linter tests')
+    config.addinivalue_line('markers', 'flake8: marks tests checking for flake8 compliance')
+    config.addinivalue_line('markers', 'pep257: marks tests checking for pep257 compliance')
 
 
 @pytest.fixture(scope='session')
@@ -28,26 +41,24 @@ def repo_root() -> Path:
 
 # Shared fixtures of the ROS-free core tests (test_core_*.py). balance_ros is imported lazily so
 # that test modules which never use these fixtures do not import it.
-from typing import TYPE_CHECKING  # noqa: E402
-
-if TYPE_CHECKING:
-    from balance_ros.core.model.robot import RobotModel
-
-
 @pytest.fixture(scope='session')
 def sagittal_urdf(repo_root: Path) -> Path:
-    """The shipped sagittal URDF."""
+    """Return the shipped sagittal URDF."""
     return repo_root / 'urdf' / 'sagittal.urdf'
 
 
 @pytest.fixture(scope='session')
 def sagittal_model(sagittal_urdf: Path) -> 'RobotModel':
-    """The sagittal two-link model, loaded once per session (compiled-function caches key on it)."""
+    """
+    Return the sagittal two-link model.
+
+    Loaded once per session (compiled-function caches key on it).
+    """
     from balance_ros.core.model.robot import load_model
     return load_model(sagittal_urdf)
 
 
 @pytest.fixture(scope='session')
 def optimize_config_path(repo_root: Path) -> Path:
-    """The shipped optimisation config of the sagittal tables."""
+    """Return the shipped optimisation config of the sagittal tables."""
     return repo_root / 'config' / 'optimize_sagittal.yaml'

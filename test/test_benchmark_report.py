@@ -1,17 +1,21 @@
-"""Recovery benchmark (balance_ros.core.optimization.benchmark) and the figure report (balance-report)."""
+"""
+Recovery benchmark (balance_ros.core.optimization.benchmark).
+
+And the figure report (balance-report).
+"""
 from dataclasses import replace
 from pathlib import Path
 
-import pytest
-import yaml
-
+from balance_ros.core.model.push import Push, PushKind
 from balance_ros.core.optimization.benchmark import (
-    CONTROLLERS, COARSE_STEPS, CRITERIA, SUITE, UprightLqr, largest_recovered, recovers, run_benchmark,
+    COARSE_STEPS, CONTROLLERS, CRITERIA, largest_recovered, recovers, run_benchmark, SUITE,
+    UprightLqr,
 )
 from balance_ros.core.optimization.config import load_optimize_config
-from balance_ros.core.model.push import Push, PushKind
 from balance_ros.core.optimization.rollout import RolloutFactory
 from balance_ros.tools import report
+import pytest
+import yaml
 
 PNG_MAGIC = b'\x89PNG\r\n\x1a\n'
 FIGURES = (
@@ -22,12 +26,15 @@ FIGURES = (
 
 @pytest.fixture(scope='module')
 def config_path(repo_root: Path) -> Path:
-    """The shipped sagittal optimisation config."""
+    """Return the shipped sagittal optimisation config."""
     return repo_root / 'config' / 'optimize_sagittal.yaml'
 
 
-def test_report_writes_the_four_figures(config_path: Path, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
-    assert report.main(['--config', str(config_path), '--output-dir', str(tmp_path / 'figures')]) == 0
+def test_report_writes_the_four_figures(config_path: Path, tmp_path: Path,
+                                        capsys: pytest.CaptureFixture) -> None:
+    assert report.main(['--config',
+                        str(config_path), '--output-dir',
+                        str(tmp_path / 'figures')]) == 0
     printed = capsys.readouterr().out.split()
     for name in FIGURES:
         path = tmp_path / 'figures' / name
@@ -37,10 +44,12 @@ def test_report_writes_the_four_figures(config_path: Path, tmp_path: Path, capsy
         assert 20_000 < len(data) < 5_000_000, f'{name}: {len(data)} bytes'
 
 
-def test_report_names_a_missing_table(config_path: Path, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+def test_report_names_a_missing_table(config_path: Path, tmp_path: Path,
+                                      capsys: pytest.CaptureFixture) -> None:
     doc = yaml.safe_load(config_path.read_text())
     doc['model']['urdf'] = str((config_path.parent / doc['model']['urdf']).resolve())
-    moved = tmp_path / 'config' / 'optimize.yaml'  # its tables resolve to tmp_path/gain_tables/, empty
+    # its tables resolve to tmp_path/gain_tables/, empty
+    moved = tmp_path / 'config' / 'optimize.yaml'
     moved.parent.mkdir()
     moved.write_text(yaml.safe_dump(doc))
     assert report.main(['--config', str(moved), '--output-dir', str(tmp_path / 'figures')]) == 2
@@ -60,12 +69,18 @@ def test_largest_recovered_closes_its_bracket(config_path: Path, criterion: str)
     factory = RolloutFactory(model, replace(config.rollout, horizon=2.5))
     controller = UprightLqr(factory)
     head, resolution = model.head_height(), 0.5
-    value = largest_recovered(factory, controller, PushKind.IMPULSE, head, 0.0, criterion, resolution, 30.0)
+    value = largest_recovered(factory, controller, PushKind.IMPULSE, head, 0.0, criterion,
+                              resolution, 30.0)
     assert 0 < value < 30.0
     assert recovers(factory, controller, Push(PushKind.IMPULSE, value, head), criterion)
-    assert not recovers(factory, controller, Push(PushKind.IMPULSE, value + resolution, head), criterion)
-    coarse = [k * COARSE_STEPS * resolution for k in range(1, int(value / (COARSE_STEPS * resolution)) + 1)]
-    assert all(recovers(factory, controller, Push(PushKind.IMPULSE, s, head), criterion) for s in coarse)
+    assert not recovers(factory, controller, Push(PushKind.IMPULSE, value + resolution, head),
+                        criterion)
+    coarse = [
+        k * COARSE_STEPS * resolution for k in range(1,
+                                                     int(value / (COARSE_STEPS * resolution)) + 1)
+    ]
+    assert all(
+        recovers(factory, controller, Push(PushKind.IMPULSE, s, head), criterion) for s in coarse)
 
 
 def test_benchmark_result_structure(config_path: Path) -> None:

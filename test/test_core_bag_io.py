@@ -4,32 +4,25 @@ from __future__ import annotations
 
 import functools
 import os
+from pathlib import Path
 import signal
 import subprocess
 import sys
-from pathlib import Path
 
-import numpy as np
-import pytest
-import yaml
-from mcap.reader import make_reader
-from mcap_ros2.decoder import DecoderFactory
-from rosbags.rosbag2 import Reader as RosbagsReader
-from rosbags.serde import SerdeError
-from rosbags.typesys import Stores, get_types_from_msg, get_typestore
-
+from balance_ros.core.errors import BagError
 from balance_ros.core.io import bag_io
 from balance_ros.core.io.bag_io import (
-    BagMessage,
-    BagReader,
-    BagWriter,
-    QosProfile,
-    deserialize,
-    message_definition,
-    message_type,
+    BagMessage, BagReader, BagWriter, deserialize, message_definition, message_type, QosProfile,
     serialize,
 )
-from balance_ros.core.errors import BagError
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+import numpy as np
+import pytest
+from rosbags.rosbag2 import Reader as RosbagsReader
+from rosbags.serde import SerdeError
+from rosbags.typesys import get_types_from_msg, get_typestore, Stores
+import yaml
 
 REPO = Path(__file__).resolve().parents[1]
 T0 = 1_700_000_000_123_456_789
@@ -38,6 +31,7 @@ JS = 'sensor_msgs/msg/JointState'
 CLOCK = 'rosgraph_msgs/msg/Clock'
 SEP = '=' * 80
 TS = get_typestore(Stores.ROS2_JAZZY)
+INFINITE = {'sec': 9223372036, 'nsec': 854775807}
 
 
 def _f64(values: list[float]) -> object:
@@ -45,7 +39,8 @@ def _f64(values: list[float]) -> object:
     return message_type(F64)(layout=layout, data=np.array(values, dtype=np.float64))
 
 
-def _js(sec: int, names: list[str], pos: list[float], vel: list[float], eff: list[float]) -> object:
+def _js(sec: int, names: list[str], pos: list[float], vel: list[float],
+        eff: list[float]) -> object:
     stamp = message_type('builtin_interfaces/msg/Time')(sec=sec, nanosec=500)
     header = message_type('std_msgs/msg/Header')(stamp=stamp, frame_id='base')
     return message_type(JS)(header=header, name=names,
@@ -61,7 +56,8 @@ def _clock(sec: int, nanosec: int) -> object:
 
 @functools.lru_cache(maxsize=1)
 def _rclpy_joint_state_bytes() -> bytes:
-    """A JointState serialized exactly as the recorder node will get it (rclpy / Fast CDR).
+    """
+    Return a JointState serialized exactly as the recorder node will get it (rclpy / Fast CDR).
 
     Cached: rclpy leaves padding bytes uninitialized, so every call differs in junk.
     """
@@ -80,16 +76,15 @@ def _rclpy_joint_state_bytes() -> bytes:
 
 
 # Written in this (non-monotonic) order; readers must yield in log-time order.
-WRITES = [
-    ('/clock', T0 + 0, serialize(_clock(100, 0), CLOCK)),
-    ('/balance/gains', T0 + 30, serialize(_f64([1.0, 2.0, 3.0]), F64)),
-    ('/joint_states', T0 + 10, serialize(_js(1, ['a', 'bb'], [0.5, 1.5], [0.0, -1.0], [9.0, 8.0]), JS)),
-    ('/clock', T0 + 20, serialize(_clock(100, 20), CLOCK)),
-    ('/balance/gains', T0 + 40, serialize(_f64([]), F64)),
-    ('/joint_states', T0 + 50, serialize(_js(2, ['a', 'bb'], [0.6, 1.6], [], []), JS)),
-    ('/balance/gains', T0 + 60, serialize(_f64([-4.25]), F64)),
-    ('/clock', T0 + 70, serialize(_clock(100, 70), CLOCK)),
-]
+WRITES = [('/clock', T0 + 0, serialize(_clock(100, 0), CLOCK)),
+          ('/balance/gains', T0 + 30, serialize(_f64([1.0, 2.0, 3.0]), F64)),
+          ('/joint_states', T0 + 10,
+           serialize(_js(1, ['a', 'bb'], [0.5, 1.5], [0.0, -1.0], [9.0, 8.0]), JS)),
+          ('/clock', T0 + 20, serialize(_clock(100, 20), CLOCK)),
+          ('/balance/gains', T0 + 40, serialize(_f64([]), F64)),
+          ('/joint_states', T0 + 50, serialize(_js(2, ['a', 'bb'], [0.6, 1.6], [], []), JS)),
+          ('/balance/gains', T0 + 60, serialize(_f64([-4.25]), F64)),
+          ('/clock', T0 + 70, serialize(_clock(100, 70), CLOCK)), ]
 CLOCK_QOS = QosProfile(reliability='best_effort', durability='volatile', history='keep_last',
                        depth=1)
 GAINS_QOS = QosProfile(durability='transient_local', depth=1)
@@ -97,7 +92,7 @@ GAINS_QOS = QosProfile(durability='transient_local', depth=1)
 
 @pytest.fixture
 def bag(tmp_path: Path) -> Path:
-    """A bag with Float64MultiArray, JointState (incl. one rclpy-serialized) and Clock."""
+    """Return a bag with Float64MultiArray, JointState (incl. one rclpy-serialized) and Clock."""
     path = tmp_path / 'run_bag'
     with BagWriter(path, custom_data={'scenario': 'unit'}) as writer:
         writer.add_topic('/clock', CLOCK, CLOCK_QOS)
@@ -105,8 +100,7 @@ def bag(tmp_path: Path) -> Path:
         writer.add_topic('/balance/gains', F64, GAINS_QOS)
         for topic, t, data in WRITES:
             writer.write(topic, data, t)
-        writer.write('/joint_states', _rclpy_joint_state_bytes(), T0 + 80,
-                     publish_time_ns=T0 + 79)
+        writer.write('/joint_states', _rclpy_joint_state_bytes(), T0 + 80)
         assert writer.message_counts == {'/clock': 3, '/joint_states': 3, '/balance/gains': 3}
     return path
 
@@ -216,7 +210,8 @@ def test_rclpy_serialization_is_compatible() -> None:
     assert ours.name == ['hip', 'knee', 'ankle']
     assert list(ours.position) == [0.1, -0.2, 0.3] and len(ours.effort) == 0
     assert serialize(ours, JS) != raw  # rclpy leaves uninitialized padding; values agree
-    assert deserialize_message(serialize(ours, JS), JointState).velocity.tolist() == [1.5, 2.5, 3.5]
+    assert deserialize_message(serialize(ours, JS),
+                               JointState).velocity.tolist() == [1.5, 2.5, 3.5]
 
 
 def test_deserialize_ignores_trailing_padding_like_rclpy() -> None:
@@ -242,9 +237,13 @@ def test_mcap_file_layout_matches_rosbag2_plugin(bag: Path) -> None:
         channels = {c.topic: c for c in summary.channels.values()}
         assert all(c.message_encoding == 'cdr' for c in channels.values())
         clock_meta = channels['/clock'].metadata
-        assert set(clock_meta) == {'offered_qos_profiles', 'topic_type_hash'}
-        assert yaml.safe_load(clock_meta['offered_qos_profiles']) == [CLOCK_QOS.to_rosbag2()]
-        assert clock_meta['topic_type_hash'] == TS.hash_rihs01(CLOCK)
+        # rosbags records the type hash in metadata.yaml only (type_description_hash).
+        assert set(clock_meta) == {'offered_qos_profiles'}
+        assert yaml.safe_load(clock_meta['offered_qos_profiles']) == [{
+            'history': 'keep_last', 'depth': 1, 'reliability': 'best_effort',
+            'durability': 'volatile', 'deadline': INFINITE, 'lifespan': INFINITE,
+            'liveliness': 'automatic', 'liveliness_lease_duration': INFINITE,
+            'avoid_ros_namespace_conventions': False}]
 
         records = [m for m in reader.iter_metadata() if m.name == 'rosbag2']
         assert len(records) == 1
@@ -364,14 +363,14 @@ def test_close_reentered_during_write_is_deferred(tmp_path: Path,
                                                   monkeypatch: pytest.MonkeyPatch) -> None:
     writer = BagWriter(tmp_path / 'reentrant')
     writer.add_topic('/clock', CLOCK)
-    real_add = writer._mcap.add_message
+    real_write = writer._bag.write
 
-    def interrupted(**kwargs: object) -> None:
+    def interrupted(*args: object) -> None:
         writer.close()  # what a signal handler arriving mid-write would do
         assert not writer.closed
-        real_add(**kwargs)
+        real_write(*args)
 
-    monkeypatch.setattr(writer._mcap, 'add_message', interrupted)
+    monkeypatch.setattr(writer._bag, 'write', interrupted)
     writer.write('/clock', serialize(_clock(1, 0), CLOCK), 1)
     assert writer.closed
     reader = BagReader(tmp_path / 'reentrant')
@@ -383,7 +382,8 @@ def test_add_topic_same_twice_is_noop_conflict_raises(tmp_path: Path) -> None:
     with BagWriter(tmp_path / 'b') as writer:
         writer.add_topic('/clock', CLOCK)
         writer.add_topic('/clock', 'rosgraph_msgs/Clock')
-        with pytest.raises(BagError, match=r'topic /clock already added .* rosgraph_msgs/msg/Clock'):
+        with pytest.raises(BagError,
+                           match=r'topic /clock already added .* rosgraph_msgs/msg/Clock'):
             writer.add_topic('/clock', F64)
         with pytest.raises(BagError, match='already added'):
             writer.add_topic('/clock', CLOCK, CLOCK_QOS)
@@ -406,7 +406,9 @@ def test_reader_path_is_a_file(tmp_path: Path) -> None:
 
 def test_reader_missing_metadata(bag: Path) -> None:
     (bag / 'metadata.yaml').unlink()
-    with pytest.raises(BagError, match=f'bag {bag} has no metadata.yaml'):
+    with pytest.raises(
+            BagError,
+            match=f'bag {bag} has no metadata.yaml .*`balance-bag reindex {bag}` rebuilds it'):
         BagReader(bag)
 
 
@@ -453,7 +455,8 @@ def test_reader_malformed_metadata(bag: Path) -> None:
 
 def test_reader_missing_mcap_file(bag: Path) -> None:
     (bag / 'run_bag_0.mcap').unlink()
-    with pytest.raises(BagError, match=f'bag {bag}: storage file run_bag_0.mcap .* does not exist'):
+    with pytest.raises(BagError,
+                       match=f'bag {bag}: storage file run_bag_0.mcap .* does not exist'):
         BagReader(bag)
 
 
@@ -644,7 +647,8 @@ def test_message_definition_custom_package(tmp_path: Path,
     assert back.short_name == 'abc' and back.flag is True
 
     (msg_dir / 'Broken.msg').write_text('zz_test_msgs/Missing thing\n')
-    with pytest.raises(BagError, match=r'zz_test_msgs/msg/Missing.*needed by zz_test_msgs/msg/Broken'):
+    with pytest.raises(BagError,
+                       match=r'zz_test_msgs/msg/Missing.*needed by zz_test_msgs/msg/Broken'):
         message_definition('zz_test_msgs/Broken')
 
 
@@ -667,6 +671,8 @@ def test_bag_io_does_not_import_rclpy() -> None:
 
 def test_public_api() -> None:
     assert set(bag_io.__all__) == {
-        'BagMessage', 'BagReader', 'BagWriter', 'QosProfile', 'deserialize',
-        'message_definition', 'message_type', 'normalize_type_name', 'serialize'}
+        'BagMessage', 'BagReader', 'BagWriter', 'QosProfile', 'ReindexResult', 'bag_info',
+        'deserialize', 'message_definition', 'message_type', 'normalize_type_name', 'reindex',
+        'serialize'
+    }
     assert bag_io.normalize_type_name('std_msgs/Float64MultiArray') == F64

@@ -1,19 +1,23 @@
 """The optimisation config loader: the shipped file, and every kind of defect naming the file."""
-import math
 from collections.abc import Callable
+import math
 from pathlib import Path
 from typing import Any
 
+from balance_ros.core.errors import ConfigError
+from balance_ros.core.model.push import PushKind
+from balance_ros.core.optimization.config import load_optimize_config
 import pytest
 import yaml
 
-from balance_ros.core.optimization.config import load_optimize_config
-from balance_ros.core.errors import ConfigError
-from balance_ros.core.model.push import PushKind
 
+def test_shipped_config_loads(optimize_config_path: Path, repo_root: Path,
+                              sagittal_urdf: Path) -> None:
+    """
+    config/optimize_sagittal.yaml loads with the values written.
 
-def test_shipped_config_loads(optimize_config_path: Path, repo_root: Path, sagittal_urdf: Path) -> None:
-    """config/optimize_sagittal.yaml loads with the values written in it (read here with plain YAML)."""
+    In it (read here with plain YAML).
+    """
     raw = yaml.safe_load(optimize_config_path.read_text())
     config = load_optimize_config(optimize_config_path)
     assert config.path == optimize_config_path
@@ -24,8 +28,9 @@ def test_shipped_config_loads(optimize_config_path: Path, repo_root: Path, sagit
         for name, value in raw[section].items():
             loaded = getattr(settings, name)
             if isinstance(value, list):
-                assert loaded == tuple(tuple(float(x) for x in v) if isinstance(v, list) else float(v)
-                                       for v in value), name
+                assert loaded == tuple(
+                    tuple(float(x) for x in v) if isinstance(v, list) else float(v)
+                    for v in value), name
             else:
                 assert loaded == pytest.approx(float(value)), name
     assert isinstance(config.optimizer.max_iterations, int)
@@ -46,14 +51,19 @@ def test_shipped_config_loads(optimize_config_path: Path, repo_root: Path, sagit
 
 @pytest.fixture()
 def base_doc(optimize_config_path: Path, sagittal_urdf: Path) -> dict[str, Any]:
-    """The shipped config as a dict, with the URDF made absolute so copies can live anywhere."""
+    """
+    Return the shipped config as a dict.
+
+    With the URDF made absolute so copies can live anywhere.
+    """
     doc = yaml.safe_load(optimize_config_path.read_text())
     doc['model']['urdf'] = str(sagittal_urdf.resolve())
     return doc
 
 
-def _edit(path: tuple[Any, ...], value: Any = None, delete: bool = False) -> Callable[[dict], None]:
-    """An edit that sets (or deletes) the value at a key path of the config document."""
+def _edit(path: tuple[Any, ...], value: Any = None,
+          delete: bool = False) -> Callable[[dict], None]:
+    """Return an edit that sets (or deletes) the value at a key path of the config document."""
     def apply(doc: dict) -> None:
         target = doc
         for key in path[:-1]:
@@ -92,6 +102,8 @@ EDITS: dict[str, tuple[Callable[[dict], None], str]] = {
     'zero-workers': (_edit(('workers',), 0), 'workers'),
     'unknown-solver': (_edit(('optimizer', 'solver'), 'ipopt'), 'optimizer: solver'),
     'solver-not-a-name': (_edit(('optimizer', 'solver'), ['snopt']), 'solver'),
+    'negative-delay': (_edit(('rollout', 'actuation_delay'), -1), 'actuation_delay'),
+    'fractional-delay': (_edit(('rollout', 'actuation_delay'), 0.5), 'actuation_delay'),
 }
 
 
@@ -110,11 +122,16 @@ def test_invalid_config(tmp_path: Path, base_doc: dict[str, Any], edit: str) -> 
 
 
 def test_unedited_copy_loads(tmp_path: Path, base_doc: dict[str, Any]) -> None:
-    """The control case: the same copy without an edit loads, so the errors above are the edits'."""
+    """
+    The control case: the same copy without an edit loads.
+
+    So the errors above are the edits'.
+    """
     path = tmp_path / 'copy.yaml'
     path.write_text(yaml.safe_dump(base_doc))
     config = load_optimize_config(path)
-    assert config.table(PushKind.IMPULSE).output == (tmp_path / '../gain_tables/sagittal_impulse.json').resolve()
+    assert config.table(
+        PushKind.IMPULSE).output == (tmp_path / '../gain_tables/sagittal_impulse.json').resolve()
 
 
 def test_solver_choice(tmp_path: Path, base_doc: dict[str, Any]) -> None:
@@ -132,7 +149,8 @@ def test_range_axis(tmp_path: Path, base_doc: dict[str, Any]) -> None:
     base_doc['tables'][1]['sizes'] = {'start': 0, 'stop': 20, 'step': 5}
     path = tmp_path / 'range.yaml'
     path.write_text(yaml.safe_dump(base_doc))
-    assert load_optimize_config(path).table(PushKind.CONSTANT).sizes == (0.0, 5.0, 10.0, 15.0, 20.0)
+    assert load_optimize_config(path).table(PushKind.CONSTANT).sizes == (0.0, 5.0, 10.0, 15.0,
+                                                                         20.0)
 
 
 def test_missing_and_malformed_files(tmp_path: Path) -> None:

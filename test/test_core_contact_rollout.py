@@ -1,20 +1,25 @@
-"""The optimiser's compiled contact rollouts against the Pinocchio contact dynamics, their exact
-gradients, the mirror symmetry of the lateral model and the lateral optimisation config."""
+"""
+The optimiser's compiled contact rollouts against the Pinocchio contact dynamics.
+
+Their exact gradients, the mirror symmetry of the lateral model and the lateral optimisation
+config.
+"""
 from __future__ import annotations
 
 from dataclasses import replace
 
-import numpy as np
-import pytest
-
-from factory import CASES, ModelCase, REPO, robot
 from balance_ros.core.control.contact_loop import run_contact_loop
 from balance_ros.core.errors import ConfigError
 from balance_ros.core.model.mirror import mirror_gains, mirror_matrix
-from balance_ros.core.model.push import Push, PushKind, direction_vector, force_profile
+from balance_ros.core.model.push import direction_vector, force_profile, Push, PushKind
 from balance_ros.core.optimization.constrained_lqr import lqr_gains, motion_basis
-from balance_ros.core.optimization.contact_rollout import ContactProblems, ContactRolloutFactory, ContactRolloutSettings
+from balance_ros.core.optimization.contact_rollout import (
+    ContactProblems, ContactRolloutFactory, ContactRolloutSettings,
+)
 from balance_ros.core.optimization.statics import Statics
+from factory import CASES, ModelCase, REPO, robot
+import numpy as np
+import pytest
 
 
 @pytest.fixture(params=CASES, ids=[c.name for c in CASES])
@@ -23,8 +28,11 @@ def case(request: pytest.FixtureRequest) -> ModelCase:
 
 
 def test_transcription_matches_pinocchio(case: ModelCase) -> None:
-    """Accelerations and foot wrenches of the CasADi transcription equal ContactDynamics' on
-    states the feet allow (leans under pushes, velocities the welds permit, random efforts)."""
+    """
+    Accelerations and foot wrenches of the CasADi transcription equal ContactDynamics'.
+
+    On states the feet allow (leans under pushes, velocities the welds permit, random efforts).
+    """
     r = robot(case.name)
     statics = Statics(r)
     dynamics = statics.dynamics
@@ -33,7 +41,8 @@ def test_transcription_matches_pinocchio(case: ModelCase) -> None:
     function = factory.acceleration_function(point.joint_id)
     rng = np.random.default_rng(4)
     for size in (0.0, 12.0, 25.0):
-        state = statics.lean(size * direction_vector(case.push_direction), r.push_point(r.head_height())).state
+        state = statics.lean(size * direction_vector(case.push_direction),
+                             r.push_point(r.head_height())).state
         basis = motion_basis(dynamics, state)
         state = replace(state, v=basis @ rng.normal(scale=0.02, size=basis.shape[1]))
         efforts = statics.upright.efforts + rng.normal(scale=1.0, size=r.nu)
@@ -41,7 +50,8 @@ def test_transcription_matches_pinocchio(case: ModelCase) -> None:
         tau = dynamics.generalized_force(state.q, state.v, efforts, force, point)
         expected, solved, wrenches = dynamics.solve(state, tau)
         assert solved.phase == r.all_contacts
-        acceleration, transcribed = (np.array(v) for v in function(state.q, state.v, efforts, force, point.local_point))
+        acceleration, transcribed = (
+            np.array(v) for v in function(state.q, state.v, efforts, force, point.local_point))
         np.testing.assert_allclose(acceleration.ravel(), expected, atol=1e-9)
         for i, contact in enumerate(r.contacts):
             np.testing.assert_allclose(transcribed[:, i], wrenches[contact.name], atol=1e-7)
@@ -49,11 +59,13 @@ def test_transcription_matches_pinocchio(case: ModelCase) -> None:
 
 @pytest.fixture(scope='module')
 def short_lateral() -> ContactProblems:
-    """The lateral model's optimiser rollouts over 0.4 s (compiled once for the module)."""
-    return ContactProblems(robot('lateral'), ContactRolloutSettings(horizon=0.4, foot_penalty=1e3, foot_margin=0.9))
+    """Return the lateral model's optimiser rollouts over 0.4 s (compiled once for the module)."""
+    return ContactProblems(robot('lateral'),
+                           ContactRolloutSettings(horizon=0.4, foot_penalty=1e3, foot_margin=0.9))
 
 
-def test_compiled_rollout_is_the_simulation_while_feet_stay_down(short_lateral: ContactProblems) -> None:
+def test_compiled_rollout_is_the_simulation_while_feet_stay_down(
+        short_lateral: ContactProblems) -> None:
     """The compiled rollout gives the states and cost of run_contact_loop when no foot lifts."""
     r, statics = short_lateral.model, short_lateral.statics
     gains = lqr_gains(statics.dynamics, statics.upright, np.zeros(3), None)
@@ -63,8 +75,9 @@ def test_compiled_rollout_is_the_simulation_while_feet_stay_down(short_lateral: 
     start = short_lateral.starts(push, np.zeros(r.nx), 1, None)[:, 0]
     states, _, _, costs = (np.array(v) for v in short_lateral.factory.simulator(point.joint_id)(
         gains, np.zeros(r.nx), statics.upright.efforts, start, profile, point.local_point))
-    run = run_contact_loop(statics.dynamics, gains, np.zeros(r.nx), statics.upright.efforts, profile, point,
-                           statics.upright.state, short_lateral.settings.cop_margin)
+    run = run_contact_loop(statics.dynamics, gains, np.zeros(r.nx), statics.upright.efforts,
+                           profile, point, statics.upright.state,
+                           short_lateral.settings.cop_margin)
     assert run.events == ()
     joint_states = np.vstack([states[r.q_index], states[r.nv + r.v_index]])
     np.testing.assert_allclose(joint_states, run.states, atol=1e-9)
@@ -77,7 +90,8 @@ def test_objective_gradient_is_exact(short_lateral: ContactProblems) -> None:
     gains = lqr_gains(statics.dynamics, statics.upright, np.zeros(3), None)
     push = Push(PushKind.IMPULSE, 3.0, r.head_height(), np.pi / 2)
     point = r.push_point(push.height)
-    args = (np.zeros(r.nx), statics.upright.efforts, short_lateral.starts(push, np.zeros(r.nx), 1, None),
+    args = (np.zeros(r.nx), statics.upright.efforts,
+            short_lateral.starts(push, np.zeros(r.nx), 1, None),
             force_profile([push], r.spec.control_period, short_lateral.periods), point.local_point)
     objective = short_lateral.objective(point.joint_id, 1)
     value, gradient = (np.array(v) for v in objective(gains, *args)[:2])
@@ -88,7 +102,8 @@ def test_objective_gradient_is_exact(short_lateral: ContactProblems) -> None:
         plus, minus = gains.copy(), gains.copy()
         plus[i, j] += step
         minus[i, j] -= step
-        numeric = (float(objective(plus, *args)[0]) - float(objective(minus, *args)[0])) / (2 * step)
+        numeric = (float(objective(plus, *args)[0]) - float(objective(minus, *args)[0])) / (2 *
+                                                                                            step)
         assert gradient[i, j] == pytest.approx(numeric, rel=1e-4, abs=1e-9)
     assert value.item() > 0
 
@@ -104,9 +119,11 @@ def test_mirrored_gains_answer_the_mirrored_push() -> None:
     runs = []
     for k, x_d, u_d, direction in ((gains, np.zeros(r.nx), statics.upright.efforts, np.pi / 2),
                                    (mirrored, desired, effort, -np.pi / 2)):
-        profile = force_profile([Push(PushKind.IMPULSE, 4.0, r.head_height(), direction)], r.spec.control_period, 800)
-        runs.append(run_contact_loop(statics.dynamics, k, x_d, u_d, profile, r.push_point(r.head_height()),
-                                     statics.upright.state, 0.95))
+        profile = force_profile([Push(PushKind.IMPULSE, 4.0, r.head_height(), direction)],
+                                r.spec.control_period, 800)
+        runs.append(
+            run_contact_loop(statics.dynamics, k, x_d, u_d, profile, r.push_point(r.head_height()),
+                             statics.upright.state, 0.95))
     flip = np.kron(np.eye(2), mirror_matrix(r))
     np.testing.assert_allclose(flip @ runs[0].states, runs[1].states, atol=1e-9)
     assert runs[0].cost == pytest.approx(runs[1].cost, rel=1e-9)

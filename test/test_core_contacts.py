@@ -1,22 +1,27 @@
-"""The contact-set core over every shipped model: model files, constrained dynamics, impacts,
-statics and the LQR on the constraint manifold (one parametrised test per generic path)."""
+"""
+The contact-set core over every shipped model.
+
+Model files, constrained dynamics, impacts, statics and the LQR on the constraint manifold (one
+parametrised test per generic path).
+"""
 from __future__ import annotations
 
 from dataclasses import replace
 
-import numpy as np
-import pinocchio as pin
-import pytest
-
-from factory import CASES, ModelCase, robot
 from balance_ros.core.control.contact_loop import judge_contact_run, run_contact_loop
 from balance_ros.core.dynamics.contact import ContactDynamics
 from balance_ros.core.errors import ConfigError, EquilibriumError, ModelError
 from balance_ros.core.model.contact_robot import load_robot
-from balance_ros.core.model.push import Push, PushKind, direction_vector, force_profile
+from balance_ros.core.model.push import direction_vector, force_profile, Push, PushKind
 from balance_ros.core.model.spec import load_spec
-from balance_ros.core.optimization.constrained_lqr import linearize, lqr_gains, motion_basis, spectral_radius
+from balance_ros.core.optimization.constrained_lqr import (
+    linearize, lqr_gains, motion_basis, spectral_radius,
+)
 from balance_ros.core.optimization.statics import Statics
+from factory import CASES, ModelCase, robot
+import numpy as np
+import pinocchio as pin
+import pytest
 
 GRAVITY = 9.81
 
@@ -38,7 +43,11 @@ def test_model_file_loads(case: ModelCase) -> None:
 
 
 def test_standing_degrees_of_freedom(case: ModelCase) -> None:
-    """The feet close the chain: the lateral model keeps 4 of its 7 joints' freedoms, the bolted sagittal 2."""
+    """
+    The feet close the chain: the lateral model keeps 4 of its 7 joints' freedoms.
+
+    The bolted sagittal 2.
+    """
     r = robot(case.name)
     dynamics = ContactDynamics(r)
     assert motion_basis(dynamics, dynamics.standing_state()).shape == (r.nv, case.standing_dof)
@@ -61,7 +70,11 @@ def test_feet_bear_the_weight_at_rest(case: ModelCase) -> None:
 
 
 def test_constraints_hold_over_a_pushed_rollout(case: ModelCase) -> None:
-    """Under the upright LQR and a push, the feet stay on their anchors (Baumgarte keeps drift tiny)."""
+    """
+    Under the upright LQR and a push.
+
+    The feet stay on their anchors (Baumgarte keeps drift tiny).
+    """
     r = robot(case.name)
     statics = Statics(r)
     gains = lqr_gains(statics.dynamics, statics.upright, np.zeros(3), None)
@@ -81,18 +94,27 @@ def test_constraints_hold_over_a_pushed_rollout(case: ModelCase) -> None:
 
 
 def test_energy_is_conserved_without_efforts_or_damping(case: ModelCase) -> None:
-    """Zero efforts, springs without dampers, welded feet: kinetic + potential + spring energy is
-    conserved up to the integrator's first-order error (it halves with the step), while the dampers
-    of a damped model dissipate far more."""
+    """
+    Zero efforts, springs without dampers, welded feet.
+
+    Kinetic + potential + spring energy is conserved up to the integrator's first-order error (it
+    halves with the step), while the dampers of a damped model dissipate far more.
+    """
     r = robot(case.name)
     undamped = ContactDynamics(replace(r, damping=np.zeros(r.nu)))
     start = undamped.standing_state()
     basis = motion_basis(undamped, start)
-    velocity = basis @ np.random.default_rng(1).normal(scale=0.05, size=basis.shape[1])
+    # a random velocity projected onto the motions the welded feet allow: the projector, unlike the
+    # basis, does not depend on how LAPACK picks a null-space basis (a basis-weighted draw changed
+    # with the library build); this draw keeps the feet down for the damped model too (with others
+    # a lateral knee moves fast enough that its 5000 N·s/m damper pulls the feet off at once)
+    velocity = basis @ np.linalg.pinv(basis) @ np.random.default_rng(3).normal(
+        scale=0.05, size=basis.shape[0])
 
     def drift(dynamics: ContactDynamics, dt: float) -> tuple[float, float]:
         state = replace(start, v=velocity)
-        energy0, potential0 = dynamics.energy(state.q, state.v), dynamics.energy(state.q, 0 * state.v)
+        energy0, potential0 = dynamics.energy(state.q,
+                                              state.v), dynamics.energy(state.q, 0 * state.v)
         worst = exchanged = 0.0
         for _ in range(int(round(0.2 / dt))):
             result = dynamics.step(state, np.zeros(r.nu), np.zeros(3), None, dt)
@@ -113,8 +135,12 @@ def test_energy_is_conserved_without_efforts_or_damping(case: ModelCase) -> None
 
 
 def test_impact_keeps_the_momentum_the_feet_do_not_take(case: ModelCase) -> None:
-    """A rigid impact of the feet stops them (J v⁺ = 0), leaves the generalised momentum along every
-    motion the feet allow unchanged (Nᵀ M (v⁺ − v⁻) = 0) and does not create kinetic energy."""
+    """
+    A rigid impact of the feet stops them (J v⁺ = 0).
+
+    Leaves the generalised momentum along every motion the feet allow unchanged (Nᵀ M (v⁺ − v⁻) =
+    0) and does not create kinetic energy.
+    """
     r = robot(case.name)
     dynamics = ContactDynamics(r)
     start = dynamics.standing_state()
@@ -125,7 +151,8 @@ def test_impact_keeps_the_momentum_the_feet_do_not_take(case: ModelCase) -> None
     mass = pin.crba(r.pin_model, r.pin_model.createData(), start.q)
     mass = np.triu(mass) + np.triu(mass, 1).T
     basis = motion_basis(dynamics, start)
-    assert np.max(np.abs(basis.T @ mass @ (v_after - v_before))) < 1e-6 * np.max(np.abs(mass @ v_before))
+    assert np.max(np.abs(
+        basis.T @ mass @ (v_after - v_before))) < 1e-6 * np.max(np.abs(mass @ v_before))
     assert 0.5 * v_after @ mass @ v_after <= 0.5 * v_before @ mass @ v_before
     assert max(np.max(np.abs(w)) for w in impulses.values()) > 0.1
 
@@ -136,19 +163,25 @@ def test_lqr_stabilises_upright(case: ModelCase) -> None:
     statics = Statics(r)
     gains = lqr_gains(statics.dynamics, statics.upright, np.zeros(3), None)
     assert gains.shape == (r.nu, r.nx)
-    lin = linearize(statics.dynamics, statics.upright, np.zeros(3), None, r.spec.physics_dt, r.spec.substeps)
+    lin = linearize(statics.dynamics, statics.upright, np.zeros(3), None, r.spec.physics_dt,
+                    r.spec.substeps)
     assert spectral_radius(lin, gains) < 1.0
     assert spectral_radius(lin, np.zeros_like(gains)) >= 1.0  # standing unassisted is not stable
 
 
 def test_lean_into_a_constant_push_is_static(case: ModelCase) -> None:
-    """Under a constant head push the lean holds still with the upright efforts; the feet stay put."""
+    """
+    Under a constant head push the lean holds still with the upright efforts.
+
+    The feet stay put.
+    """
     r = robot(case.name)
     statics = Statics(r)
     force = 15.0 * direction_vector(case.push_direction)
     point = r.push_point(r.head_height())
     lean = statics.lean(force, point)
-    tau = statics.dynamics.generalized_force(lean.state.q, lean.state.v, lean.efforts, force, point)
+    tau = statics.dynamics.generalized_force(lean.state.q, lean.state.v, lean.efforts, force,
+                                             point)
     acceleration, _, wrenches = statics.dynamics.solve(lean.state, tau)
     assert np.max(np.abs(acceleration)) < 1e-6
     assert np.max(np.abs(lean.desired[: r.nu])) > 0.01
@@ -160,12 +193,16 @@ def test_lean_into_a_constant_push_is_static(case: ModelCase) -> None:
 def test_lean_beyond_the_limits_is_refused(case: ModelCase) -> None:
     r = robot(case.name)
     with pytest.raises(EquilibriumError, match='leaves the limits'):
-        Statics(r).lean(400.0 * direction_vector(case.push_direction), r.push_point(r.head_height()))
+        Statics(r).lean(400.0 * direction_vector(case.push_direction),
+                        r.push_point(r.head_height()))
 
 
 def test_sagittal_contact_model_reproduces_the_fixed_base_model(sagittal_model) -> None:
-    """The bolted sagittal foot as a contact gives the fixed-base model's dynamics, lean and LQR
-    (shared/models.md: K ≈ [[691, 156, 207, 53], [119, 140, 43, 28]])."""
+    """
+    The bolted sagittal foot as a contact gives the fixed-base model's dynamics.
+
+    Lean and LQR (shared/models.md: K ≈ [[691, 156, 207, 53], [119, 140, 43, 28]]).
+    """
     from balance_ros.core.dynamics.rigid import Dynamics
     from balance_ros.core.optimization.equilibrium import equilibrium
     r = robot('sagittal')
@@ -175,20 +212,25 @@ def test_sagittal_contact_model_reproduces_the_fixed_base_model(sagittal_model) 
     point = r.push_point(1.1)
     force = np.array([30.0, 0.0, 0.0])
     for _ in range(5):
-        joints, velocity, tau = rng.normal(scale=0.2, size=2), rng.normal(size=2), rng.normal(scale=20, size=2)
+        joints, velocity, tau = rng.normal(scale=0.2, size=2), rng.normal(size=2), rng.normal(
+            scale=20, size=2)
         state = replace(dynamics.standing_state(joints), v=r.full_configuration(np.zeros(2)) * 0)
         state = replace(state, v=_joint_velocity(r, velocity))
         generalized = dynamics.generalized_force(state.q, state.v, tau, force, point)
         acceleration, _, wrenches = dynamics.solve(state, generalized)
         expected = fixed.acceleration(joints, velocity, tau, force, sagittal_model.push_point(1.1))
         np.testing.assert_allclose(acceleration[r.v_index], expected, atol=1e-6)
-        reaction = fixed.ground_reaction(joints, velocity, expected, force, sagittal_model.push_point(1.1))
+        reaction = fixed.ground_reaction(joints, velocity, expected, force,
+                                         sagittal_model.push_point(1.1))
         np.testing.assert_allclose(wrenches['foot'][:3], reaction.force, atol=1e-5)
     lean = statics.lean(force, r.push_point(r.head_height()))
-    np.testing.assert_allclose(lean.desired[:2], equilibrium(sagittal_model, force, sagittal_model.push_point(
-        sagittal_model.head_height())), atol=1e-9)
+    np.testing.assert_allclose(
+        lean.desired[:2],
+        equilibrium(sagittal_model, force,
+                    sagittal_model.push_point(sagittal_model.head_height())), atol=1e-9)
     gains = lqr_gains(dynamics, statics.upright, np.zeros(3), None)
-    np.testing.assert_allclose(gains, [[690.9, 155.8, 206.1, 52.7], [119.2, 139.9, 42.5, 27.4]], atol=0.06)
+    np.testing.assert_allclose(gains, [[690.9, 155.8, 206.1, 52.7], [119.2, 139.9, 42.5, 27.4]],
+                               atol=0.06)
 
 
 def _joint_velocity(r, joint_velocity: np.ndarray) -> np.ndarray:
@@ -198,8 +240,11 @@ def _joint_velocity(r, joint_velocity: np.ndarray) -> np.ndarray:
 
 
 def test_lateral_foot_lifts_and_lands() -> None:
-    """A sideways head impulse under the upright LQR lifts the far foot; it lands again, levelled,
-    with a rigid impact; no foot ever sinks into the ground."""
+    """
+    A sideways head impulse under the upright LQR lifts the far foot.
+
+    It lands again, levelled, with a rigid impact; no foot ever sinks into the ground.
+    """
     r = robot('lateral')
     statics = Statics(r)
     dynamics = statics.dynamics
@@ -216,7 +261,8 @@ def test_lateral_foot_lifts_and_lands() -> None:
     verdict = judge_contact_run(r, run)
     assert verdict.paper and not verdict.physical and 'right_foot: lift_off' in verdict.reason
     # a smaller push keeps both feet down
-    small = force_profile([Push(PushKind.IMPULSE, 3.0, r.head_height(), -np.pi / 2)], r.spec.control_period, 600)
+    small = force_profile([Push(PushKind.IMPULSE, 3.0, r.head_height(), -np.pi / 2)],
+                          r.spec.control_period, 600)
     calm = run_contact_loop(dynamics, gains, np.zeros(r.nx), statics.upright.efforts, small,
                             r.push_point(push.height), statics.upright.state, 0.95)
     assert calm.events == () and all(p == r.all_contacts for p in calm.phases)
@@ -237,7 +283,8 @@ def test_touchdown_never_lets_a_foot_sink() -> None:
     lowest, landed = np.inf, False
     for _ in range(600):
         x = r.controller_state(state.q, state.v)
-        result = dynamics.step(state, statics.upright.efforts - gains @ x, np.zeros(3), None, r.spec.physics_dt)
+        result = dynamics.step(state, statics.upright.efforts - gains @ x, np.zeros(3), None,
+                               r.spec.physics_dt)
         state = result.state
         landed |= 'touchdown:right_foot' in result.events
         lowest = min(lowest, dynamics.foot_placement(state.q, 'right_foot').translation[2])
@@ -245,15 +292,15 @@ def test_touchdown_never_lets_a_foot_sink() -> None:
     assert lowest > -1e-3
 
 
-@pytest.mark.parametrize('edit, message', [
-    (lambda d: d.pop('contacts'), 'missing field'),
-    (lambda d: d['contacts'][0].update(friction=-1), 'friction'),
-    (lambda d: d['joints'].append('elbow'), 'cost.state_weight'),
-    (lambda d: d['springs'].update(elbow={'stiffness': 1, 'damping': 0}), 'not a controlled joint'),
-    (lambda d: d['control'].update(physics_dt=0.003), 'integer multiple'),
-    (lambda d: d['push'].update(contact='nose'), 'push.contact'),
-    (lambda d: d['base']['joints'][0].update(axis=[1, 1, 0]), 'unit vector'),
-])
+@pytest.mark.parametrize(
+    'edit, message', [(lambda d: d.pop('contacts'), 'missing field'),
+                      (lambda d: d['contacts'][0].update(friction=-1), 'friction'),
+                      (lambda d: d['joints'].append('elbow'), 'cost.state_weight'),
+                      (lambda d: d['springs'].update(elbow={'stiffness': 1, 'damping': 0}),
+                       'not a controlled joint'),
+                      (lambda d: d['control'].update(physics_dt=0.003), 'integer multiple'),
+                      (lambda d: d['push'].update(contact='nose'), 'push.contact'),
+                      (lambda d: d['base']['joints'][0].update(axis=[1, 1, 0]), 'unit vector'), ])
 def test_bad_model_files_are_named(tmp_path, edit, message) -> None:
     import yaml
     source = CASES[1].path

@@ -1,17 +1,16 @@
 """Constant-push equilibria and the discrete LQR about them."""
 from pathlib import Path
 
+from balance_ros.core.dynamics.rigid import Dynamics
+from balance_ros.core.errors import EquilibriumError
+from balance_ros.core.model.robot import PushPoint, RobotModel
+from balance_ros.core.optimization.config import load_optimize_config
+from balance_ros.core.optimization.equilibrium import equilibrium
+from balance_ros.core.optimization.lqr import closed_loop_spectral_radius, linearize, lqr_gains
+from balance_ros.core.optimization.rollout import RolloutFactory
 import numpy as np
 import pinocchio as pin
 import pytest
-
-from balance_ros.core.optimization.config import load_optimize_config
-from balance_ros.core.dynamics.rigid import Dynamics
-from balance_ros.core.optimization.equilibrium import equilibrium
-from balance_ros.core.errors import EquilibriumError
-from balance_ros.core.optimization.lqr import closed_loop_spectral_radius, linearize, lqr_gains
-from balance_ros.core.model.robot import PushPoint, RobotModel
-from balance_ros.core.optimization.rollout import RolloutFactory
 
 HEAD = 1.4918
 MODELS_MD_LQR = np.array([[691.0, 156.0, 207.0, 53.0], [119.0, 140.0, 43.0, 28.0]])
@@ -25,20 +24,22 @@ def factory(sagittal_model: RobotModel, optimize_config_path: Path) -> RolloutFa
 
 
 def _push(force_x: float) -> np.ndarray:
-    """A horizontal world force along x (N)."""
+    """Return a horizontal world force along x (N)."""
     return np.array([force_x, 0.0, 0.0])
 
 
-@pytest.mark.parametrize(('height', 'force_x'), [
-    (HEAD, 10.0), (HEAD, 30.0), (HEAD, 60.0), (HEAD, -30.0), (1.1, 50.0), (0.5, 80.0), (0.5, -80.0),
-])
-def test_equilibrium_needs_no_torque(sagittal_model: RobotModel, height: float, force_x: float) -> None:
+@pytest.mark.parametrize(('height', 'force_x'), [(HEAD, 10.0), (HEAD, 30.0), (HEAD, 60.0),
+                                                 (HEAD, -30.0), (1.1, 50.0), (0.5, 80.0),
+                                                 (0.5, -80.0), ])
+def test_equilibrium_needs_no_torque(sagittal_model: RobotModel, height: float,
+                                     force_x: float) -> None:
     """At the returned posture the static torques against gravity and the push vanish."""
     point = sagittal_model.push_point(height)
     q = equilibrium(sagittal_model, _push(force_x), point)
     assert np.all(q > sagittal_model.position_lower) and np.all(q < sagittal_model.position_upper)
     assert np.max(np.abs(q)) > 1e-3  # a real lean, not upright
-    np.testing.assert_allclose(Dynamics(sagittal_model).static_torque(q, _push(force_x), point), 0.0, atol=1e-8)
+    np.testing.assert_allclose(
+        Dynamics(sagittal_model).static_torque(q, _push(force_x), point), 0.0, atol=1e-8)
 
 
 @pytest.mark.parametrize('height', [HEAD, 1.1, 0.5])
@@ -60,9 +61,12 @@ def test_forward_backward_symmetry(sagittal_model: RobotModel, force_x: float) -
     np.testing.assert_allclose(backward, -forward, atol=1e-9)
 
 
-@pytest.mark.parametrize(('height', 'force_x', 'joint'), [(HEAD, 90.0, 'hip'), (HEAD, -250.0, 'ankle')])
-def test_push_beyond_the_limits(sagittal_model: RobotModel, height: float, force_x: float, joint: str) -> None:
-    """A push whose lean leaves the joint limits has no equilibrium.
+@pytest.mark.parametrize(('height', 'force_x', 'joint'), [(HEAD, 90.0, 'hip'),
+                                                          (HEAD, -250.0, 'ankle')])
+def test_push_beyond_the_limits(sagittal_model: RobotModel, height: float, force_x: float,
+                                joint: str) -> None:
+    """
+    A push whose lean leaves the joint limits has no equilibrium.
 
     Forward pushes lean the trunk back into the hip's 0.52 rad limit (at ~80 N); backward pushes
     bend it forward, where the hip has room to -2.18 rad, until the ankle passes -0.52 rad.
@@ -73,7 +77,7 @@ def test_push_beyond_the_limits(sagittal_model: RobotModel, height: float, force
 
 @pytest.fixture(scope='module')
 def head_point(sagittal_model: RobotModel) -> PushPoint:
-    """The head push point."""
+    """Return the head push point."""
     return sagittal_model.push_point(HEAD)
 
 
@@ -94,14 +98,19 @@ def test_upright_closed_loop_is_stable(factory: RolloutFactory, head_point: Push
 def test_constant_push_closed_loop_is_stable(
     sagittal_model: RobotModel, factory: RolloutFactory, head_point: PushPoint,
 ) -> None:
-    """At the 30 N head-push equilibrium the linearisation is unstable open-loop, stable with its LQR."""
+    """
+    At the 30 N head-push equilibrium the linearisation is unstable open-loop.
+
+    Stable with its LQR.
+    """
     force = _push(30.0)
     x_eq = np.concatenate([equilibrium(sagittal_model, force, head_point), np.zeros(2)])
     a, b = linearize(factory, x_eq, force, head_point)
     # x_eq is a fixed point of the period map under zero torque (that is what equilibrium means).
     period = factory.open_loop_period(head_point.joint_id)
-    np.testing.assert_allclose(np.array(period(x_eq, np.zeros(2), force, head_point.local_point)).ravel(), x_eq,
-                               atol=1e-9)
+    np.testing.assert_allclose(
+        np.array(period(x_eq, np.zeros(2), force, head_point.local_point)).ravel(), x_eq,
+        atol=1e-9)
     assert np.max(np.abs(np.linalg.eigvals(a))) > 1.0
     gains = lqr_gains(factory, x_eq, force, head_point)
     assert closed_loop_spectral_radius(factory, gains, x_eq, force, head_point) < 1.0

@@ -1,22 +1,26 @@
-"""Gain tables: format v2 round trips, v1 loading and migration, validation errors, lookup
-interpolation (on synthetic tables), the shipped tables, and the balance-table tool."""
+"""
+Gain tables: format v2 round trips, v1 loading and migration, validation errors.
+
+Lookup interpolation (on synthetic tables), the shipped tables, and the balance-table tool.
+"""
+from collections.abc import Callable
 import copy
+from dataclasses import replace
 import json
 import math
-import re
-from collections.abc import Callable
-from dataclasses import replace
 from pathlib import Path
+import re
 from typing import Any
 
+from balance_ros.core.control.gain_table import (
+    GainTable, load_table, Lookup, ModelSpecFile, TableEntry,
+)
+from balance_ros.core.errors import TableError
+from balance_ros.core.model.push import PushKind
+from balance_ros.core.model.robot import RobotModel
+from balance_ros.tools.table import main as table_main
 import numpy as np
 import pytest
-
-from balance_ros.core.errors import TableError
-from balance_ros.core.control.gain_table import GainTable, Lookup, ModelSpecFile, TableEntry, load_table
-from balance_ros.core.model.robot import RobotModel
-from balance_ros.core.model.push import PushKind
-from balance_ros.tools.table import main as table_main
 
 JOINTS = ('ankle', 'hip')
 STATES = ('ankle.position', 'hip.position', 'ankle.velocity', 'hip.velocity')
@@ -24,14 +28,18 @@ SIZES = (0.0, 2.0, 6.0)
 HEIGHTS = (0.5, 1.5)
 PLANAR = (0.0, math.pi)
 FOUR = (0.0, math.pi / 2, math.pi, 3 * math.pi / 2)
-ENTRY_FIELDS = ('size', 'height', 'direction', 'cost', 'converged', 'recovered_paper', 'recovered_physical', 'note',
-                'blend_above_recovers')
-TABLE_FIELDS = ('kind', 'model_name', 'urdf', 'urdf_sha256', 'model_spec', 'joints', 'efforts', 'states',
-                'control_period', 'state_weight', 'torque_weight', 'provenance')
+ENTRY_FIELDS = ('size', 'height', 'direction', 'cost', 'converged', 'recovered_paper',
+                'recovered_physical', 'note', 'blend_above_recovers')
+TABLE_FIELDS = ('kind', 'model_name', 'urdf', 'urdf_sha256', 'model_spec', 'joints', 'efforts',
+                'states', 'control_period', 'state_weight', 'torque_weight', 'provenance')
 
 
 def _gains(i: int, j: int, k: int) -> np.ndarray:
-    """Distinct, non-linear-in-the-index gains for grid point (i, j, k), so averages are not trivial."""
+    """
+    Distinct, non-linear-in-the-index gains for grid point (i, j, k).
+
+    So averages are not trivial.
+    """
     base = np.arange(1.0, 9.0).reshape(2, 4)
     return base * (1 + i ** 2) + 100.0 * (j + 1) ** 2 - 7.0 * k ** 3
 
@@ -46,54 +54,77 @@ def _u_desired(i: int, j: int, k: int) -> np.ndarray:
     return np.array([0.5 * i ** 2 - j, 3.0 * (k + 1) + 0.1 * i * j])
 
 
-def _table(directions: tuple[float, ...] = PLANAR, sha: str = 'not-a-real-sha', joints: tuple[str, ...] = JOINTS,
-           unrecovered: tuple[tuple[int, int, int], ...] = (),
-           unphysical: tuple[tuple[int, int, int], ...] = ()) -> GainTable:
-    """A 3 sizes × 2 heights × len(directions) impulse table built from TableEntry objects."""
+def _table(
+    directions: tuple[float,
+                      ...] = PLANAR, sha: str = 'not-a-real-sha', joints: tuple[str, ...] = JOINTS,
+    unrecovered: tuple[tuple[int, int, int], ...] = (), unphysical: tuple[tuple[int, int, int],
+                                                                          ...] = ()
+) -> GainTable:
+    """
+    Return a 3 sizes × 2 heights × len(directions) impulse table built.
+
+    From TableEntry objects.
+    """
     entries = []
     for j, h in enumerate(HEIGHTS):
         for k, d in enumerate(directions):
             for i, s in enumerate(SIZES):
                 paper = (i, j, k) not in unrecovered
-                entries.append(TableEntry(s, h, d, _gains(i, j, k), _desired(i, j, k), float(i + j + k), True, paper,
-                                          paper and (i, j, k) not in unphysical, f'entry {i},{j},{k}',
-                                          u_desired=_u_desired(i, j, k)))
-    return GainTable(
-        kind=PushKind.IMPULSE, model_name='sagittal', urdf='sagittal.urdf', urdf_sha256=sha, joints=joints,
-        states=STATES, sizes=np.array(SIZES), heights=np.array(HEIGHTS), directions=np.array(directions),
-        control_period=0.01, state_weight=(1.0, 1.0, 1.0, 1.0), torque_weight=(0.02, 0.02),
-        provenance={'note': 'synthetic', 'gain_bounds': [[1e4] * 4] * 2}, entries=tuple(entries),
-    )
+                entries.append(
+                    TableEntry(s, h, d, _gains(i, j, k), _desired(i, j, k), float(i + j + k), True,
+                               paper, paper and (i, j, k) not in unphysical, f'entry {i},{j},{k}',
+                               u_desired=_u_desired(i, j, k)))
+    return GainTable(kind=PushKind.IMPULSE, model_name='sagittal', urdf='sagittal.urdf',
+                     urdf_sha256=sha, joints=joints, states=STATES, sizes=np.array(SIZES),
+                     heights=np.array(HEIGHTS), directions=np.array(directions),
+                     control_period=0.01, state_weight=(1.0, 1.0, 1.0, 1.0), torque_weight=(0.02,
+                                                                                            0.02),
+                     provenance={'note': 'synthetic', 'gain_bounds':
+                                 [[1e4] * 4] * 2}, entries=tuple(entries),
+                     )
 
 
 def _wide_table(nu: int, nx: int, sizes: tuple[float, ...], heights: tuple[float, ...],
                 directions: tuple[float, ...]) -> GainTable:
-    """A constant-push table of nu efforts and nx states with pseudo-random numbers, made for a model spec."""
+    """
+    Return a constant-push table of nu efforts and nx states with pseudo-random numbers.
+
+    Made for a model spec.
+    """
     rng = np.random.default_rng(nu * 100 + nx)
     efforts = tuple(f'joint_{n}' for n in range(nu))
     states = tuple(f'state_{n}' for n in range(nx))
-    entries = [TableEntry(s, h, d, rng.normal(0, 300, (nu, nx)), rng.normal(0, 0.1, nx), float(rng.uniform(1, 9)),
-                          bool(rng.integers(2)), bool(rng.integers(2)), bool(rng.integers(2)), f'{s} {h} {d} ünï',
-                          bool(rng.integers(2)), rng.normal(0, 50, nu), bool(rng.integers(2)))
-               for h in heights for d in directions for s in sizes]
-    return GainTable(
-        kind=PushKind.CONSTANT, model_name='lateral', urdf='lateral.urdf', urdf_sha256='f' * 64, joints=efforts,
-        states=states, sizes=np.array(sizes), heights=np.array(heights), directions=np.array(directions),
-        control_period=0.01, state_weight=(1.0,) * nx, torque_weight=(0.02,) * nu,
-        provenance={'note': 'synthetic'}, entries=tuple(entries), efforts=efforts,
-        model_spec=ModelSpecFile('config/models/lateral.yaml', 'e' * 64),
-    )
+    entries = [
+        TableEntry(s, h, d, rng.normal(0, 300, (nu, nx)), rng.normal(0, 0.1, nx),
+                   float(rng.uniform(1, 9)), bool(rng.integers(2)), bool(rng.integers(2)),
+                   bool(rng.integers(2)), f'{s} {h} {d} ünï', bool(rng.integers(2)),
+                   rng.normal(0, 50, nu), bool(rng.integers(2))) for h in heights
+        for d in directions for s in sizes
+    ]
+    return GainTable(kind=PushKind.CONSTANT, model_name='lateral', urdf='lateral.urdf',
+                     urdf_sha256='f' * 64, joints=efforts, states=states, sizes=np.array(sizes),
+                     heights=np.array(heights), directions=np.array(directions),
+                     control_period=0.01, state_weight=(1.0, ) * nx, torque_weight=(0.02, ) * nu,
+                     provenance={'note': 'synthetic'}, entries=tuple(entries), efforts=efforts,
+                     model_spec=ModelSpecFile('config/models/lateral.yaml', 'e' * 64),
+                     )
 
 
 def _v1_doc(table: GainTable) -> dict[str, Any]:
-    """The table as a version-1 document (a list of entries, no u_desired), as the v1 writer wrote it."""
+    """
+    Return the table as a version-1 document (a list of entries, no u_desired).
+
+    As the v1 writer wrote it.
+    """
     doc = table.to_json()
     del doc['grid']
     doc['version'] = 1
-    doc['entries'] = [{'size': e.size, 'height': e.height, 'direction': e.direction, 'K': e.gains.tolist(),
-                       'x_desired': e.desired.tolist(), 'cost': e.cost, 'converged': e.converged,
-                       'recovered_paper': e.recovered_paper, 'recovered_physical': e.recovered_physical,
-                       'note': e.note, 'blend_above_recovers': e.blend_above_recovers} for e in table.entries]
+    doc['entries'] = [{
+        'size': e.size, 'height': e.height, 'direction': e.direction, 'K': e.gains.tolist(),
+        'x_desired': e.desired.tolist(), 'cost': e.cost, 'converged': e.converged,
+        'recovered_paper': e.recovered_paper, 'recovered_physical': e.recovered_physical, 'note':
+        e.note, 'blend_above_recovers': e.blend_above_recovers
+    } for e in table.entries]
     return doc
 
 
@@ -108,13 +139,18 @@ def _assert_same_table(loaded: GainTable, table: GainTable) -> None:
     for ours, theirs in zip(table.entries, loaded.entries):
         for name in ('gains', 'desired', 'u_desired'):
             assert getattr(theirs, name).tobytes() == getattr(ours, name).tobytes(), name
-        assert [getattr(theirs, n) for n in ENTRY_FIELDS] == [getattr(ours, n) for n in ENTRY_FIELDS]
+        assert [getattr(theirs, n)
+                for n in ENTRY_FIELDS] == [getattr(ours, n) for n in ENTRY_FIELDS]
 
 
-# --- format version 2 -----------------------------------------------------------------------------
+# --- format version 2 ----------------------------------------------------------------------------
 
 def test_round_trip(tmp_path: Path) -> None:
-    """save then load_table gives back every field, array and entry; the file is version 2, arrays by grid."""
+    """
+    Saving then load_table gives back every field, array and entry.
+
+    The file is version 2, arrays by grid.
+    """
     table = _table()
     path = tmp_path / 'table.json'
     table.save(path)
@@ -123,18 +159,25 @@ def test_round_trip(tmp_path: Path) -> None:
     assert loaded.kind is PushKind.IMPULSE
     _assert_same_table(loaded, table)
     doc = json.loads(path.read_text())
-    assert doc['format'] == 'balance_ros.gain_table' and doc['version'] == 2 and doc['size_unit'] == 'N*s'
-    assert doc['efforts'] == doc['joints'] == list(JOINTS) and 'spec' not in doc['model'] and 'entries' not in doc
+    assert doc['format'] == 'balance_ros.gain_table' and doc['version'] == 2 and doc[
+        'size_unit'] == 'N*s'
+    assert doc['efforts'] == doc['joints'] == list(
+        JOINTS) and 'spec' not in doc['model'] and 'entries' not in doc
     grid = doc['grid']
     assert np.shape(grid['K']) == (3, 2, 2, 2, 4) and np.shape(grid['x_desired']) == (3, 2, 2, 4)
     assert np.shape(grid['u_desired']) == (3, 2, 2, 2) and np.shape(grid['note']) == (3, 2, 2)
-    assert grid['K'][2][1][0] == _gains(2, 1, 0).tolist() and grid['u_desired'][1][0][1] == _u_desired(1, 0, 1).tolist()
+    assert grid['K'][2][1][0] == _gains(
+        2, 1, 0).tolist() and grid['u_desired'][1][0][1] == _u_desired(1, 0, 1).tolist()
     assert grid['note'][2][1][0] == 'entry 2,1,0' and grid['cost'][2][1][1] == 4.0
     assert not list(tmp_path.glob('*.tmp'))  # the atomic write left no temporary behind
 
 
 def test_arrays_are_indexed_by_the_grid() -> None:
-    """gains, desired and u_desired (n_s, n_h, n_d, ...) hold each entry's numbers, and cannot be written."""
+    """
+    gains, desired and u_desired (n_s, n_h, n_d, ...) hold each entry's numbers.
+
+    And cannot be written.
+    """
     table = _table(FOUR)
     assert table.shape == (3, 2, 4) and table.gains.shape == (3, 2, 4, 2, 4)
     for i, j, k in np.ndindex(table.shape):
@@ -164,8 +207,12 @@ def test_entries_kept_in_row_order(tmp_path: Path) -> None:
 ], ids=['lateral', 'states-not-twice-efforts'])
 def test_wide_table_round_trip(tmp_path: Path, nu: int, nx: int, heights: tuple[float, ...],
                                directions: tuple[float, ...]) -> None:
-    """A lateral-shaped table (7 efforts, 14 states, 2 heights, 2 directions, a model spec) round-trips,
-    and so does one whose state count is not twice its effort count."""
+    """
+    A lateral-shaped table round-trips.
+
+    It has 7 efforts, 14 states, 2 heights, 2 directions and a model spec; so does one whose
+    state count is not twice its effort count.
+    """
     table = _wide_table(nu, nx, (0.0, 5.0, 12.5), heights, directions)
     assert table.gains.shape == (3, len(heights), len(directions), nu, nx)
     path = tmp_path / 'wide.json'
@@ -173,9 +220,12 @@ def test_wide_table_round_trip(tmp_path: Path, nu: int, nx: int, heights: tuple[
     loaded = load_table(path)
     _assert_same_table(loaded, table)
     assert loaded.model_spec == ModelSpecFile('config/models/lateral.yaml', 'e' * 64)
-    assert json.loads(path.read_text())['model']['spec'] == {'path': 'config/models/lateral.yaml', 'sha256': 'e' * 64}
+    assert json.loads(path.read_text())['model']['spec'] == {
+        'path': 'config/models/lateral.yaml', 'sha256': 'e' * 64
+    }
     middle = loaded.lookup(2.5, heights[0], directions[0])
-    np.testing.assert_allclose(middle.u_desired, (table.u_desired[0, 0, 0] + table.u_desired[1, 0, 0]) / 2,
+    np.testing.assert_allclose(middle.u_desired,
+                               (table.u_desired[0, 0, 0] + table.u_desired[1, 0, 0]) / 2,
                                rtol=1e-12)
 
 
@@ -189,7 +239,11 @@ def test_lookup_interpolates_u_desired() -> None:
 
 
 def test_u_desired_defaults_to_zero() -> None:
-    """Callers that build entries or lookups without desired efforts get zeros, one per effort row."""
+    """
+    Callers that build entries or lookups without desired efforts get zeros.
+
+    One per effort row.
+    """
     entry = TableEntry(1.0, 0.5, 0.0, np.ones((3, 6)), np.zeros(6), 0.0, True, True, True)
     np.testing.assert_array_equal(entry.u_desired, np.zeros(3))
     assert Lookup(np.ones((2, 4)), np.zeros(4), (), True, True).u_desired.shape == (2,)
@@ -197,8 +251,11 @@ def test_u_desired_defaults_to_zero() -> None:
 
 
 def test_a_file_without_size_blend_flags_reads_them_as_unverified(tmp_path: Path) -> None:
-    """A version-2 file written before blend_larger_recovers existed loads with it false
-    everywhere: its blends between sizes were never checked."""
+    """
+    A version-2 file written before blend_larger_recovers existed loads with it false everywhere.
+
+    Its blends between sizes were never checked.
+    """
     path = tmp_path / 'table.json'
     _table().save(path)
     doc = json.loads(path.read_text())
@@ -206,16 +263,22 @@ def test_a_file_without_size_blend_flags_reads_them_as_unverified(tmp_path: Path
     path.write_text(json.dumps(doc))
     table = load_table(path)
     assert not any(e.blend_larger_recovers for e in table.entries)
-    assert table.lookup(2.0, 0.5, 0.0).recovered_paper and not table.lookup(4.0, 0.5, 0.0).recovered_paper
+    assert table.lookup(2.0, 0.5,
+                        0.0).recovered_paper and not table.lookup(4.0, 0.5, 0.0).recovered_paper
 
 
-# --- version 1 ------------------------------------------------------------------------------------
+# --- version 1 -----------------------------------------------------------------------------------
 
-AWKWARD = [0.1 + 0.2, 1 / 3, 5e-324, -1.7976931348623157e308]  # numbers a sloppy writer would not keep
+AWKWARD = [0.1 + 0.2, 1 / 3, 5e-324,
+           -1.7976931348623157e308]  # numbers a sloppy writer would not keep
 
 
 def _awkward_v1(tmp_path: Path) -> tuple[Path, dict[str, Any]]:
-    """A version-1 file with hard-to-preserve numbers, one entry without the optional blend flag."""
+    """
+    Return a version-1 file with hard-to-preserve numbers.
+
+    One entry without the optional blend flag.
+    """
     doc = _v1_doc(_table(unrecovered=((2, 1, 0),)))
     doc['entries'][4]['K'][1] = AWKWARD
     doc['entries'][7]['x_desired'] = [1e-17, -2.5e-300, 7, math.e]
@@ -229,12 +292,16 @@ def _awkward_v1(tmp_path: Path) -> tuple[Path, dict[str, Any]]:
 def _assert_v1_numbers(table: GainTable, doc: dict[str, Any]) -> None:
     """Every number and flag of the v1 entries is in the table, exactly; u_desired is zero."""
     for raw in doc['entries']:
-        key = (SIZES.index(raw['size']), HEIGHTS.index(raw['height']), PLANAR.index(raw['direction']))
+        key = (SIZES.index(raw['size']), HEIGHTS.index(raw['height']),
+               PLANAR.index(raw['direction']))
         entry = table.entry(*key)
         assert entry.gains.tolist() == raw['K'] and table.gains[key].tolist() == raw['K']
-        assert entry.desired.tolist() == raw['x_desired'] and table.desired[key].tolist() == raw['x_desired']
-        assert entry.u_desired.tolist() == [0.0, 0.0] and table.u_desired[key].tolist() == [0.0, 0.0]
-        assert [getattr(entry, n) for n in ENTRY_FIELDS] == [raw.get(n, True) for n in ENTRY_FIELDS]
+        assert entry.desired.tolist() == raw['x_desired'] and table.desired[key].tolist(
+        ) == raw['x_desired']
+        assert entry.u_desired.tolist() == [0.0, 0.0
+                                            ] and table.u_desired[key].tolist() == [0.0, 0.0]
+        assert [getattr(entry, n)
+                for n in ENTRY_FIELDS] == [raw.get(n, True) for n in ENTRY_FIELDS]
 
 
 def test_v1_loads_migrated(tmp_path: Path) -> None:
@@ -242,14 +309,18 @@ def test_v1_loads_migrated(tmp_path: Path) -> None:
     path, doc = _awkward_v1(tmp_path)
     table = load_table(path)
     _assert_v1_numbers(table, doc)
-    assert table.entry(1, 0, 1).gains[1].tolist() == AWKWARD and table.efforts == table.joints == JOINTS
+    assert table.entry(1, 0,
+                       1).gains[1].tolist() == AWKWARD and table.efforts == table.joints == JOINTS
     assert table.provenance == {**doc['provenance'], 'migrated_from_version': 1}
     assert table.lookup(3.0, 0.7, 0.0).u_desired.tolist() == [0.0, 0.0]
 
 
 def test_migrate_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    """balance-table migrate rewrites a v1 file as v2 in place, numbers and provenance kept;
-    a second run leaves it byte for byte."""
+    """
+    balance-table migrate rewrites a v1 file as v2 in place, numbers and provenance kept.
+
+    A second run leaves it byte for byte.
+    """
     path, doc = _awkward_v1(tmp_path)
     assert table_main(['migrate', str(path)]) == 0
     assert capsys.readouterr().out == f'{path}: version 1 -> 2, 12 entries\n'
@@ -291,8 +362,8 @@ def test_info_command_on_v1(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
     path, _ = _awkward_v1(tmp_path)
     assert table_main(['info', str(path)]) == 0
     first = capsys.readouterr().out.splitlines()[0]
-    assert first == f'{path}: gain table, format version 1 (loads migrated; `balance-table migrate` rewrites it ' \
-                    'as version 2)'
+    assert first == (f'{path}: gain table, format version 1 (loads migrated; '
+                     '`balance-table migrate` rewrites it as version 2)')
 
 
 @pytest.mark.parametrize(('content', 'problem'), [
@@ -301,9 +372,13 @@ def test_info_command_on_v1(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
     ('{"format": "balance_ros.gain_table", "version": 7}', 'version 7 is not supported'),
 ], ids=['missing', 'not-json', 'bad-version'])
 @pytest.mark.parametrize('command', ['info', 'migrate'])
-def test_tool_bad_file(tmp_path: Path, capsys: pytest.CaptureFixture[str], command: str, content: str | None,
-                       problem: str) -> None:
-    """A bad file is one line on stderr naming it and the problem, exit code 2; other files are still done."""
+def test_tool_bad_file(tmp_path: Path, capsys: pytest.CaptureFixture[str], command: str,
+                       content: str | None, problem: str) -> None:
+    """
+    A bad file is one line on stderr naming it and the problem, exit code 2.
+
+    Other files are still done.
+    """
     bad = tmp_path / 'bad.json'
     if content is not None:
         bad.write_text(content)
@@ -320,10 +395,10 @@ def test_tool_bad_file(tmp_path: Path, capsys: pytest.CaptureFixture[str], comma
         assert out == ''
 
 
-# --- validation -----------------------------------------------------------------------------------
+# --- validation ----------------------------------------------------------------------------------
 
 def _del(*keys: Any) -> Callable[[dict], None]:
-    """An edit deleting doc[keys[0]][keys[1]]..."""
+    """Return an edit deleting doc[keys[0]][keys[1]]..."""
     def edit(doc: dict) -> None:
         target = doc
         for key in keys[:-1]:
@@ -333,7 +408,7 @@ def _del(*keys: Any) -> Callable[[dict], None]:
 
 
 def _set(value: Any, *keys: Any) -> Callable[[dict], None]:
-    """An edit setting doc[keys[0]][keys[1]]... = value."""
+    """Return an edit setting doc[keys[0]][keys[1]]... = value."""
     def edit(doc: dict) -> None:
         target = doc
         for key in keys[:-1]:
@@ -391,7 +466,7 @@ V1_EDITS: dict[str, Callable[[dict], None]] = {
 
 
 def _load_edited(tmp_path: Path, doc: dict, edit: Callable[[dict], None], name: str) -> TableError:
-    """The TableError of loading ``doc`` after ``edit``; it must name the file."""
+    """Return the TableError of loading ``doc`` after ``edit``; it must name the file."""
     edit(doc)
     path = tmp_path / f'{name}.json'
     path.write_text(json.dumps(doc))
@@ -410,52 +485,64 @@ def test_invalid_v1_table(tmp_path: Path, edit: str) -> None:
 def test_v1_blend_flag_names_the_entry(tmp_path: Path) -> None:
     """A version-1 entry's blend_above_recovers, when present, must be true or false."""
     error = _load_edited(tmp_path, _v1_doc(_table()), V1_EDITS['blend-flag-not-boolean'], 'bad')
-    assert re.search(r"bad\.json: entry 3: field 'blend_above_recovers' must be true or false", str(error))
+    assert re.search(r"bad\.json: entry 3: field 'blend_above_recovers' must be true or false",
+                     str(error))
 
 
 def _grid_set(key: str, index: tuple[int, ...], value: Any) -> Callable[[dict], None]:
-    """An edit setting doc['grid'][key][index[0]][index[1]]... = value."""
+    """Return an edit setting doc['grid'][key][index[0]][index[1]]... = value."""
     return _set(value, 'grid', key, *index)
 
 
 V2_EDITS: dict[str, tuple[Callable[[dict], None], str]] = {
     'bad-version': (_set(3, 'version'), 'version 3 is not supported (expected 1 or 2)'),
-    'boolean-version': (_set(True, 'version'), 'version True is not supported'),
-    'missing-grid': (_del('grid'), "missing field 'grid'"),
-    'missing-u_desired': (_del('grid', 'u_desired'), "grid: missing field 'u_desired'"),
-    'unknown-grid-field': (_set([], 'grid', 'Q'), "grid: unknown field(s) 'Q'"),
-    'K-wrong-shape': (_grid_set('K', (1, 0, 0), [[1.0] * 4] * 3),
-                      "'K' must have shape (3, 2, 2, 2, 4) (size × height × direction × efforts × states), "
-                      "but K[1][0][0] has 3 item(s), expected 2 (one per name in 'efforts')"),
-    'K-missing-size': (lambda doc: doc['grid']['K'].pop(),
-                       "but K has 2 item(s), expected 3 (one per size on axis 'size')"),
-    'K-too-deep': (_grid_set('K', (0, 1, 1, 0, 2), [1.0]), "every element of 'K' must be a number"),
-    'x_desired-not-list': (_grid_set('x_desired', (2, 0), 0.0),
-                           "x_desired[2][0] has a float, expected 2 (one per direction on axis 'direction')"),
-    'u_desired-nan': (_grid_set('u_desired', (1, 0, 1, 1), float('nan')),
-                      'u_desired is not finite at size 2, height 0.5, direction 3.14159 (grid index [1][0][1])'),
-    'u_desired-string': (_grid_set('u_desired', (1, 0, 1, 1), '1.0'), "every element of 'u_desired' must be a number"),
-    'x_desired-inf': (_grid_set('x_desired', (2, 1, 0, 0), float('inf')),
-                      'x_desired is not finite at size 6, height 1.5, direction 0 (grid index [2][1][0])'),
-    'K-nan': (_grid_set('K', (0, 0, 0, 1, 3), float('-inf')), 'K is not finite at size 0, height 0.5'),
-    'efforts-length': (_set(['ankle', 'hip', 'knee'], 'efforts'),
-                       "K[0][0][0] has 2 item(s), expected 3 (one per name in 'efforts')"),
-    'efforts-repeated': (_set(['ankle', 'ankle'], 'efforts'), "field 'efforts' must be a list of distinct names"),
-    'states-length': (_set(list(STATES[:3]), 'states'),
-                      "K[0][0][0][0] has 4 item(s), expected 3 (one per name in 'states')"),
-    'flag-not-boolean': (_grid_set('recovered_physical', (0, 1, 0), 1),
-                         "every element of 'recovered_physical' must be a boolean"),
-    'blend-flag-not-boolean': (_grid_set('blend_above_recovers', (0, 1, 0), 'yes'),
-                               "every element of 'blend_above_recovers' must be a boolean"),
-    'note-not-string': (_grid_set('note', (2, 1, 1), None), "every element of 'note' must be a string"),
-    'cost-boolean': (_grid_set('cost', (2, 1, 1), True), "every element of 'cost' must be a number"),
-    'cost-shape': (_grid_set('cost', (2, 1), [1.0]), 'cost[2][1] has 1 item(s), expected 2'),
-    'non-increasing-sizes': (_set([0.0, 6.0, 2.0], 'axes', 'size'), "axis 'size' must be strictly increasing"),
-    'negative-size': (_set([-2.0, 2.0, 6.0], 'axes', 'size'), 'push sizes must be >= 0'),
-    'axis-not-numbers': (_set(['low', 'high'], 'axes', 'height'), "axes: field 'height' must be a list of numbers"),
-    'wrong-size-unit': (_set('N', 'size_unit'), "size_unit of a impulse table must be 'N*s'"),
-    'bad-spec': (_set({'path': 'x.yaml'}, 'model', 'spec'), "model: field 'spec' must be an object"),
-    'missing-model-sha': (_del('model', 'sha256'), "model: missing field 'sha256'"),
+    'boolean-version': (_set(True, 'version'), 'version True is not supported'), 'missing-grid':
+    (_del('grid'), "missing field 'grid'"), 'missing-u_desired':
+    (_del('grid', 'u_desired'), "grid: missing field 'u_desired'"), 'unknown-grid-field':
+    (_set([], 'grid', 'Q'), "grid: unknown field(s) 'Q'"), 'K-wrong-shape':
+    (_grid_set('K', (1, 0, 0), [[1.0] * 4] * 3),
+     "'K' must have shape (3, 2, 2, 2, 4) (size × height × direction × efforts × states), "
+     "but K[1][0][0] has 3 item(s), expected 2 (one per name in 'efforts')"), 'K-missing-size':
+    (lambda doc: doc['grid']['K'].pop(),
+     "but K has 2 item(s), expected 3 (one per size on axis 'size')"), 'K-too-deep':
+    (_grid_set('K', (0, 1, 1, 0, 2),
+               [1.0]), "every element of 'K' must be a number"), 'x_desired-not-list':
+    (_grid_set('x_desired', (2, 0), 0.0),
+     "x_desired[2][0] has a float, expected 2 (one per direction on axis 'direction')"),
+    'u_desired-nan':
+    (_grid_set('u_desired', (1, 0, 1, 1), float('nan')),
+     'u_desired is not finite at size 2, height 0.5, direction 3.14159 (grid index [1][0][1])'),
+    'u_desired-string': (_grid_set('u_desired', (1, 0, 1, 1), '1.0'),
+                         "every element of 'u_desired' must be a number"), 'x_desired-inf':
+    (_grid_set('x_desired', (2, 1, 0, 0), float('inf')),
+     'x_desired is not finite at size 6, height 1.5, direction 0 (grid index [2][1][0])'), 'K-nan':
+    (_grid_set('K', (0, 0, 0, 1, 3),
+               float('-inf')), 'K is not finite at size 0, height 0.5'), 'efforts-length': (_set(
+                   ['ankle', 'hip', 'knee'],
+                   'efforts'), "K[0][0][0] has 2 item(s), expected 3 (one per name in 'efforts')"),
+    'efforts-repeated': (_set(['ankle', 'ankle'], 'efforts'),
+                         "field 'efforts' must be a list of distinct names"), 'states-length':
+    (_set(list(STATES[:3]), 'states'),
+     "K[0][0][0][0] has 4 item(s), expected 3 (one per name in 'states')"), 'flag-not-boolean':
+    (_grid_set('recovered_physical', (0, 1, 0), 1),
+     "every element of 'recovered_physical' must be a boolean"), 'blend-flag-not-boolean':
+    (_grid_set('blend_above_recovers', (0, 1, 0), 'yes'),
+     "every element of 'blend_above_recovers' must be a boolean"), 'note-not-string': (_grid_set(
+         'note', (2, 1, 1),
+         None), "every element of 'note' must be a string"), 'cost-boolean': (_grid_set(
+             'cost', (2, 1, 1),
+             True), "every element of 'cost' must be a number"), 'cost-shape': (_grid_set(
+                 'cost', (2, 1),
+                 [1.0]), 'cost[2][1] has 1 item(s), expected 2'), 'non-increasing-sizes': (_set(
+                     [0.0, 6.0, 2.0], 'axes',
+                     'size'), "axis 'size' must be strictly increasing"), 'negative-size':
+    (_set([-2.0, 2.0, 6.0], 'axes', 'size'), 'push sizes must be >= 0'), 'axis-not-numbers': (_set(
+        ['low', 'high'], 'axes',
+        'height'), "axes: field 'height' must be a list of numbers"), 'wrong-size-unit': (_set(
+            'N', 'size_unit'), "size_unit of a impulse table must be 'N*s'"), 'bad-spec': (_set(
+                {'path': 'x.yaml'}, 'model',
+                'spec'), "model: field 'spec' must be an object"), 'missing-model-sha': (_del(
+                    'model', 'sha256'), "model: missing field 'sha256'"),
 }
 
 
@@ -523,12 +610,16 @@ def test_matching_model_passes(tmp_path: Path, sagittal_model: RobotModel) -> No
     load_table(path, sagittal_model).check_model(sagittal_model)
 
 
-# --- the shipped tables ---------------------------------------------------------------------------
+# --- the shipped tables --------------------------------------------------------------------------
 
 @pytest.mark.parametrize('kind', ['impulse', 'constant'])
-def test_shipped_tables_are_v2(repo_root: Path, sagittal_model: RobotModel, kind: str, tmp_path: Path) -> None:
-    """The shipped tables are version 2 files of the sagittal model, 2 efforts × 4 states, zero u_desired,
-    exactly as save writes them."""
+def test_shipped_tables_are_v2(repo_root: Path, sagittal_model: RobotModel, kind: str,
+                               tmp_path: Path) -> None:
+    """
+    The shipped tables are version 2 files of the sagittal model, 2 efforts × 4 states.
+
+    Zero u_desired, exactly as save writes them.
+    """
     path = repo_root / 'gain_tables' / f'sagittal_{kind}.json'
     assert json.loads(path.read_text())['version'] == 2
     table = load_table(path, sagittal_model)
@@ -541,7 +632,7 @@ def test_shipped_tables_are_v2(repo_root: Path, sagittal_model: RobotModel, kind
     assert (tmp_path / path.name).read_text() == path.read_text()
 
 
-# --- lookup ---------------------------------------------------------------------------------------
+# --- lookup --------------------------------------------------------------------------------------
 
 @pytest.mark.parametrize('directions', [PLANAR, FOUR], ids=['planar', 'four'])
 def test_lookup_exact_at_grid_points(directions: tuple[float, ...]) -> None:
@@ -561,9 +652,11 @@ def test_lookup_halfway_in_size() -> None:
     table = _table()
     result = table.lookup(4.0, 0.5, 0.0)
     np.testing.assert_allclose(result.gains, (_gains(1, 0, 0) + _gains(2, 0, 0)) / 2, rtol=1e-12)
-    np.testing.assert_allclose(result.desired, (_desired(1, 0, 0) + _desired(2, 0, 0)) / 2, atol=1e-15)
+    np.testing.assert_allclose(result.desired, (_desired(1, 0, 0) + _desired(2, 0, 0)) / 2,
+                               atol=1e-15)
     result = table.lookup(0.5, 1.5, math.pi)
-    np.testing.assert_allclose(result.gains, 0.75 * _gains(0, 1, 1) + 0.25 * _gains(1, 1, 1), rtol=1e-12)
+    np.testing.assert_allclose(result.gains, 0.75 * _gains(0, 1, 1) + 0.25 * _gains(1, 1, 1),
+                               rtol=1e-12)
     assert result.clamped == ()
 
 
@@ -590,18 +683,21 @@ def test_lookup_bilinear() -> None:
     (2.0, 0.1, 1, 0, ('height',)),
     (50.0, 9.0, 2, 1, ('size', 'height')),
 ])
-def test_lookup_clamps_to_edges(size: float, height: float, i: int, j: int, clamped: tuple[str, ...]) -> None:
+def test_lookup_clamps_to_edges(size: float, height: float, i: int, j: int,
+                                clamped: tuple[str, ...]) -> None:
     """Outside the grid the edge entry is used and the clamped axes are reported."""
     result = _table().lookup(size, height, 0.0)
     assert result.clamped == clamped
     np.testing.assert_allclose(result.gains, _gains(i, j, 0), rtol=1e-12)
 
 
-@pytest.mark.parametrize(('direction', 'k', 'off_axis'), [
-    (0.0, 0, False), (math.pi, 1, False), (-math.pi, 1, False), (2 * math.pi, 0, False),
-    (0.3, 0, True), (-0.3, 0, True), (math.pi - 0.2, 1, True), (math.pi + 0.4, 1, True), (1.4, 0, True),
-    (1.8, 1, True),
-])
+@pytest.mark.parametrize(('direction', 'k', 'off_axis'), [(0.0, 0, False), (math.pi, 1, False),
+                                                          (-math.pi, 1, False),
+                                                          (2 * math.pi, 0, False), (0.3, 0, True),
+                                                          (-0.3, 0, True),
+                                                          (math.pi - 0.2, 1, True),
+                                                          (math.pi + 0.4, 1, True), (1.4, 0, True),
+                                                          (1.8, 1, True), ])
 def test_planar_direction_nearest(direction: float, k: int, off_axis: bool) -> None:
     """A forward/backward table takes the nearest direction and flags any other direction."""
     result = _table(PLANAR).lookup(2.0, 0.5, direction)
@@ -636,15 +732,24 @@ def test_lookup_reports_unrecovered_neighbours() -> None:
 
 
 def test_lookup_between_sizes_is_only_as_recovered_as_their_blend() -> None:
-    """Halfway between two sizes whose blend the table could not verify, the lookup says "not
-    recovering"; at the sizes themselves, and between other sizes, it does not."""
+    """
+    Halfway between two sizes whose blend the table could not verify.
+
+    The lookup says "not recovering"; at the sizes themselves, and between other sizes, it does
+    not.
+    """
     table = _table()
-    entries = tuple(replace(e, blend_larger_recovers=False) if (e.size, e.height, e.direction) == (2.0, 0.5, 0.0)
-                    else e for e in table.entries)
+    entries = tuple(
+        replace(e, blend_larger_recovers=False) if (e.size, e.height, e.direction) == (2.0, 0.5,
+                                                                                       0.0) else e
+        for e in table.entries)
     table = replace(table, entries=entries)
-    assert table.lookup(2.0, 0.5, 0.0).recovered_paper and table.lookup(6.0, 0.5, 0.0).recovered_paper
-    assert not table.lookup(4.0, 0.5, 0.0).recovered_paper and not table.lookup(4.0, 1.0, 0.0).recovered_physical
-    assert table.lookup(1.0, 0.5, 0.0).recovered_paper and table.lookup(4.0, 1.5, 0.0).recovered_paper
+    assert table.lookup(2.0, 0.5, 0.0).recovered_paper and table.lookup(6.0, 0.5,
+                                                                        0.0).recovered_paper
+    assert not table.lookup(4.0, 0.5, 0.0).recovered_paper and not table.lookup(
+        4.0, 1.0, 0.0).recovered_physical
+    assert table.lookup(1.0, 0.5, 0.0).recovered_paper and table.lookup(4.0, 1.5,
+                                                                        0.0).recovered_paper
     assert table.lookup(4.0, 0.5, math.pi).recovered_paper
 
 
@@ -652,4 +757,3 @@ def test_lookup_non_finite() -> None:
     """A NaN push size is refused."""
     with pytest.raises(TableError):
         _table().lookup(float('nan'), 0.5, 0.0)
-

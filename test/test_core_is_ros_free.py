@@ -1,9 +1,9 @@
 """balance_ros.core never imports rclpy: the math stays usable and testable without ROS."""
 import ast
 import json
+from pathlib import Path
 import subprocess
 import sys
-from pathlib import Path
 
 # Imports every module of balance_ros.core in a fresh interpreter and reports what got loaded.
 IMPORT_ALL_CORE = """

@@ -1,13 +1,16 @@
-"""The sagittal URDF loaded by balance_ros.core.model.robot against the figures of shared/models.md."""
+"""
+The sagittal URDF loaded by balance_ros.core.model.robot against the figures.
+
+Of shared/models.md.
+"""
 import hashlib
 from pathlib import Path
 
+from balance_ros.core.errors import ModelError
+from balance_ros.core.model.robot import load_model, RobotModel
 import numpy as np
 import pinocchio as pin
 import pytest
-
-from balance_ros.core.errors import ModelError
-from balance_ros.core.model.robot import RobotModel, load_model
 
 # shared/models.md, sagittal model (link 1 = both legs, link 2 = pelvis + torso).
 LEGS_MASS = 19.474
@@ -67,7 +70,8 @@ def test_joint_names_and_limits(sagittal_model: RobotModel) -> None:
     """Joint order (ankle, hip), state order, and limits as written in the URDF."""
     assert sagittal_model.joint_names == ('ankle', 'hip')
     assert sagittal_model.nq == 2 and sagittal_model.nx == 4
-    assert sagittal_model.state_names == ('ankle.position', 'hip.position', 'ankle.velocity', 'hip.velocity')
+    assert sagittal_model.state_names == ('ankle.position', 'hip.position', 'ankle.velocity',
+                                          'hip.velocity')
     np.testing.assert_allclose(sagittal_model.position_lower, [-0.52, -2.18], atol=1e-12)
     np.testing.assert_allclose(sagittal_model.position_upper, [0.79, 0.52], atol=1e-12)
     np.testing.assert_allclose(sagittal_model.effort_limit, [50.0, 157.0], atol=1e-12)
@@ -79,7 +83,7 @@ def test_foot_joint_mask(sagittal_model: RobotModel) -> None:
 
 
 def test_foot_limits(sagittal_model: RobotModel) -> None:
-    """CoP half-length = ankle torque cap / body weight; friction passes through."""
+    """The CoP half-length is the ankle torque cap / body weight; friction passes through."""
     foot = sagittal_model.foot_limits(0.7)
     assert foot.cop_half_length == pytest.approx(50.0 / (TOTAL_MASS * GRAVITY), rel=1e-4)
     assert foot.cop_half_width == pytest.approx(50.0 / (TOTAL_MASS * GRAVITY), rel=1e-4)
@@ -94,7 +98,8 @@ def test_foot_limits(sagittal_model: RobotModel) -> None:
     (1.1, 'trunk', 2, 1.1 - HIP_HEIGHT),
     (HEAD_HEIGHT, 'trunk', 2, HEAD_HEIGHT - HIP_HEIGHT),
 ])
-def test_push_point(sagittal_model: RobotModel, height: float, link: str, joint_id: int, local_z: float) -> None:
+def test_push_point(sagittal_model: RobotModel, height: float, link: str, joint_id: int,
+                    local_z: float) -> None:
     """Legs below the hip (0.661 m), trunk above; the local point sits at that height upright."""
     point = sagittal_model.push_point(height)
     assert point.link_name == link

@@ -1,4 +1,5 @@
-"""Reference limits of the lateral model (core.optimization.reference_limit) and the shipped figures.
+"""
+Reference limits of the lateral model (core.optimization.reference_limit) and the shipped figures.
 
 The trajectory NLPs here are coarse (50 ms nodes over 1.5 s) so that each solve takes seconds;
 the shipped figures use the settings recorded in config/reference_limits_lateral.json.
@@ -7,16 +8,15 @@ import json
 import math
 from pathlib import Path
 
-import numpy as np
-import pytest
-
 from balance_ros.core.dynamics.contact import ContactDynamics
 from balance_ros.core.errors import ConfigError, EquilibriumError
 from balance_ros.core.model.contact_robot import load_robot
-from balance_ros.core.model.push import PushKind, direction_vector
+from balance_ros.core.model.push import direction_vector, PushKind
 from balance_ros.core.optimization import reference_limit as rl
 from balance_ros.core.optimization.statics import Statics
 from balance_ros.tools import reference_limits as tool
+import numpy as np
+import pytest
 
 REPO = Path(__file__).resolve().parent.parent
 MODEL = REPO / 'config' / 'models' / 'lateral.yaml'
@@ -37,7 +37,11 @@ def limits(robot):
 
 @pytest.fixture(scope='module')
 def recovered(limits):
-    """A 3 N·s head impulse to the left, which the upright LQR recovers from with both feet down."""
+    """
+    Return a 3 N·s head impulse to the left.
+
+    Which the upright LQR recovers from with both feet down.
+    """
     return limits.problem(PushKind.IMPULSE).solve(3.0, LEFT, 'physical')
 
 
@@ -45,27 +49,36 @@ def test_welded_residuals_are_zero_on_the_factory_accelerations(robot, limits):
     welded = limits.problem(PushKind.IMPULSE).welded
     rng = np.random.default_rng(3)
     for _ in range(4):
-        q = robot.full_configuration(rng.uniform(0.5 * robot.position_lower, 0.5 * robot.position_upper))
+        q = robot.full_configuration(
+            rng.uniform(0.5 * robot.position_lower, 0.5 * robot.position_upper))
         q[robot.base_index] += rng.uniform(-0.01, 0.01, robot.base_index.size)
-        v, u, force = rng.normal(size=robot.nv), rng.uniform(-1, 1, robot.nu) * robot.effort_limit, rng.normal(size=3) * 100
+        v, u, force = rng.normal(size=robot.nv), rng.uniform(
+            -1, 1, robot.nu) * robot.effort_limit, rng.normal(size=3) * 100
         a, lam = welded.accelerations(q, v, u, force)
-        residual = np.array(welded.residual(q, v, a, lam, u, force)).ravel() / welded.residual_scale
+        residual = np.array(welded.residual(q, v, a, lam, u,
+                                            force)).ravel() / welded.residual_scale
         assert np.max(np.abs(residual)) < 1e-9
 
 
 def test_a_push_the_upright_lqr_recovers_from_is_feasible(robot, recovered):
     assert recovered.feasible, recovered.status
     assert recovered.violation <= rl.FEASIBILITY_TOLERANCE
-    assert np.all(recovered.margins <= 1e-6 * robot.weight)  # both feet down, no slip, CoP on the soles
+    assert np.all(recovered.margins
+                  <= 1e-6 * robot.weight)  # both feet down, no slip, CoP on the soles
     joints = recovered.q[robot.q_index]
-    assert np.all(joints >= robot.position_lower[:, None] - 1e-9) and np.all(joints <= robot.position_upper[:, None] + 1e-9)
+    assert np.all(joints >= robot.position_lower[:, None] -
+                  1e-9) and np.all(joints <= robot.position_upper[:, None] + 1e-9)
     assert np.all(np.abs(recovered.u) <= robot.effort_limit[:, None] * (1 + 1e-9))
     assert np.max(np.abs(recovered.v[:, -1])) < 1e-9
     assert np.max(np.abs(joints[:, -1])) < 1e-9  # back upright
 
 
 def test_the_trajectory_satisfies_pinocchio_dynamics_at_the_nodes(robot, limits, recovered):
-    """Accelerations and foot wrenches at every evaluation point against Pinocchio's constrained dynamics."""
+    """
+    Accelerations and foot wrenches at every evaluation point.
+
+    Against Pinocchio's constrained dynamics.
+    """
     problem = limits.problem(PushKind.IMPULSE)
     dynamics = ContactDynamics(robot)
     standing = dynamics.standing_state()
@@ -79,7 +92,9 @@ def test_the_trajectory_satisfies_pinocchio_dynamics_at_the_nodes(robot, limits,
         assert solved.phase == robot.all_contacts  # no foot would lift
         worst_a = max(worst_a, float(np.max(np.abs(a - accelerations[:, e]))))
         for c, contact in enumerate(robot.contacts):
-            worst_w = max(worst_w, float(np.max(np.abs(wrenches[contact.name] - recovered.wrenches[c, :, e]))))
+            worst_w = max(
+                worst_w,
+                float(np.max(np.abs(wrenches[contact.name] - recovered.wrenches[c, :, e]))))
     assert worst_a < 1e-4 and worst_w < 1e-3
     assert np.max(np.abs(problem.equality_residuals(recovered))) <= rl.FEASIBILITY_TOLERANCE
 
@@ -99,9 +114,14 @@ def test_a_push_far_above_the_bolted_bound_is_infeasible(limits):
 
 
 def test_the_zero_torque_static_bound_is_where_the_lean_leaves_the_limits(robot, limits):
-    """The static bound (zero joint torques) against Statics.lean, an independent least-squares
-    continuation: the lean exists just below the bound and leaves the joint limits just above."""
-    left, right = limits.static('constant_left', 'physical'), limits.static('constant_right', 'physical')
+    """
+    The static bound (zero joint torques) against Statics.lean.
+
+    An independent least-squares continuation: the lean exists just below the bound and leaves the
+    joint limits just above.
+    """
+    left, right = limits.static('constant_left',
+                                'physical'), limits.static('constant_right', 'physical')
     assert left.feasible and right.feasible
     assert abs(left.size - right.size) < rl.RESOLUTION[PushKind.CONSTANT]
     assert np.all(rl.foot_margins(robot, left.wrenches[:, :, None]) <= 1e-6 * robot.weight)
@@ -114,12 +134,17 @@ def test_the_zero_torque_static_bound_is_where_the_lean_leaves_the_limits(robot,
 
 
 def test_with_any_efforts_the_robot_folds_to_the_friction_bound(robot, limits):
-    """Without the zero-torque end the static push is bounded by friction alone, |Σ f_t| = F ≤ μ Σ f_z = μ W,
-    reached by folding the head down near the ground: why it is not the reference."""
+    """
+    Without the zero-torque end the static push is bounded by friction alone.
+
+    |Σ f_t| = F ≤ μ Σ f_z = μ W, reached by folding the head down near the ground: why it is not
+    the reference.
+    """
     folded = limits.static('constant_left', 'physical', zero_torque=False)
     mu = min(c.spec.friction for c in robot.contacts)
     assert folded.feasible and folded.size == pytest.approx(mu * robot.weight, rel=1e-4)
-    assert rl.head_height(robot, folded.q, robot.push_point(robot.head_height())) < 0.5 * robot.head_height()
+    assert rl.head_height(robot, folded.q,
+                          robot.push_point(robot.head_height())) < 0.5 * robot.head_height()
 
 
 def test_settings_that_do_not_divide_the_impulse_are_rejected(robot):
@@ -130,9 +155,11 @@ def test_settings_that_do_not_divide_the_impulse_are_rejected(robot):
 def test_the_tool_reports_bad_input_in_one_line(tmp_path, capsys):
     assert tool.main([str(tmp_path / 'missing.yaml')]) == 2
     assert tool.main([str(MODEL), '--step', '0.03', '--output', str(tmp_path / 'x.json')]) == 2
-    assert tool.main([str(MODEL), '--cases', 'impulse_up', '--output', str(tmp_path / 'x.json')]) == 2
+    assert tool.main([str(MODEL), '--cases', 'impulse_up', '--output',
+                      str(tmp_path / 'x.json')]) == 2
     errors = capsys.readouterr().err.strip().splitlines()
-    assert len(errors) == 3 and all(line.startswith('balance-reference-limits: ') for line in errors)
+    assert len(errors) == 3 and all(
+        line.startswith('balance-reference-limits: ') for line in errors)
 
 
 # --- the shipped figures -----------------------------------------------------------------------
@@ -157,8 +184,10 @@ def test_shipped_figures_are_consistent(shipped):
     for case, entry in limits.items():
         kind = PushKind(entry['kind'])
         resolution = rl.RESOLUTION[kind]
-        assert 0 < entry['physical'] <= entry['paper_bound']  # the foot conditions only remove trajectories
-        assert entry['infeasible_above']['physical'] == pytest.approx(entry['physical'] + resolution)
+        assert 0 < entry['physical'] <= entry[
+            'paper_bound']  # the foot conditions only remove trajectories
+        assert entry['infeasible_above']['physical'] == pytest.approx(entry['physical'] +
+                                                                      resolution)
         if kind is PushKind.CONSTANT:  # the trajectories end in a zero-torque equilibrium
             assert entry['physical'] <= static[case]['physical'] + resolution
             assert entry['paper_bound'] <= static[case]['paper_bound'] + resolution
@@ -187,5 +216,6 @@ def test_stale_figures_are_refused(tmp_path, robot):
     stale.write_text(json.dumps(document))
     with pytest.raises(ConfigError, match='regenerate'):
         rl.load_reference_limits(stale, robot)
-    assert rl.percent_of_reference(rl.load_reference_limits(SHIPPED), 'impulse_left', 'physical',
-                                   document['limits']['impulse_left']['physical']) == pytest.approx(100.0)
+    assert rl.percent_of_reference(
+        rl.load_reference_limits(SHIPPED), 'impulse_left', 'physical',
+        document['limits']['impulse_left']['physical']) == pytest.approx(100.0)

@@ -1,41 +1,46 @@
-"""Gain scheduling from push estimates (core.scheduling, no DDS), on the shipped sagittal tables."""
+"""
+Gain scheduling from push estimates (core.scheduling, no DDS).
+
+On the shipped sagittal tables.
+"""
 from __future__ import annotations
 
-import math
 from dataclasses import replace
+import math
 from pathlib import Path
 
+from balance_ros.core.control.gain_table import GainTable, load_table
+from balance_ros.core.control.lqr_tables import upright_lqr_tables
+from balance_ros.core.control.scheduling import GainScheduler, Schedule, SchedulerSettings
+from balance_ros.core.errors import ConfigError, TableError
+from balance_ros.core.io.interfaces import PushEstimate
+from balance_ros.core.model.contact_robot import ContactRobot
+from balance_ros.core.model.push import PushKind
+from balance_ros.core.optimization.statics import Statics
+from factory import robot
 import numpy as np
 import pytest
-
-from balance_ros.core.errors import ConfigError, TableError
-from balance_ros.core.control.gain_table import GainTable, load_table
-from balance_ros.core.io.interfaces import PushEstimate
-from factory import robot
-from balance_ros.core.control.lqr_tables import upright_lqr_tables
-from balance_ros.core.model.contact_robot import ContactRobot
-from balance_ros.core.optimization.statics import Statics
-from balance_ros.core.model.push import PushKind
-from balance_ros.core.control.scheduling import GainScheduler, Schedule, SchedulerSettings
 
 REST = SchedulerSettings().rest_height
 
 
 @pytest.fixture(scope='module')
 def sagittal() -> ContactRobot:
-    """The sagittal model file's robot."""
+    """Return the sagittal model file's robot."""
     return robot('sagittal')
 
 
 @pytest.fixture(scope='module')
 def tables(repo_root: Path, sagittal: ContactRobot) -> dict[PushKind, GainTable]:
-    """The shipped tables, loaded once."""
+    """Return the shipped tables, loaded once."""
     return {kind: load_table(repo_root / 'gain_tables' / f'sagittal_{kind.value}.json', sagittal)
             for kind in PushKind}
 
 
-def _scheduler(model: ContactRobot, tables: dict[PushKind, GainTable], **settings: object) -> GainScheduler:
-    return GainScheduler(model, SchedulerSettings(**settings), tables[PushKind.IMPULSE], tables[PushKind.CONSTANT])
+def _scheduler(model: ContactRobot, tables: dict[PushKind, GainTable],
+               **settings: object) -> GainScheduler:
+    return GainScheduler(model, SchedulerSettings(**settings), tables[PushKind.IMPULSE],
+                         tables[PushKind.CONSTANT])
 
 
 def _estimate(stamp: float, kind: PushKind | None, size: float = 0.0, height: float = 0.0,
@@ -43,7 +48,8 @@ def _estimate(stamp: float, kind: PushKind | None, size: float = 0.0, height: fl
     return PushEstimate(stamp, kind, size, height, direction, force, size, elapsed)
 
 
-def _assert_lookup(schedule: Schedule, table: GainTable, size: float, height: float, direction: float) -> None:
+def _assert_lookup(schedule: Schedule, table: GainTable, size: float, height: float,
+                   direction: float) -> None:
     expected = table.lookup(size, height, direction)
     assert schedule.kind is table.kind
     np.testing.assert_array_equal(schedule.gains, expected.gains)
@@ -57,37 +63,51 @@ def _assert_lookup(schedule: Schedule, table: GainTable, size: float, height: fl
 def test_no_push_is_the_impulse_table_at_size_zero(sagittal: ContactRobot, tables: dict) -> None:
     """No push (and the startup schedule): the impulse table at size 0 at rest_height, forward."""
     scheduler = _scheduler(sagittal, tables, rest_height=0.5)
-    for schedule in (scheduler.rest(), scheduler.schedule(_estimate(1.0, None, height=1.3, direction=math.pi))):
+    for schedule in (scheduler.rest(),
+                     scheduler.schedule(_estimate(1.0, None, height=1.3, direction=math.pi))):
         _assert_lookup(schedule, tables[PushKind.IMPULSE], 0.0, 0.5, 0.0)
         assert schedule.reason == 'no push' and schedule.clamped == () and schedule.recovers
     assert not np.array_equal(scheduler.rest().gains, _scheduler(sagittal, tables).rest().gains)
 
 
-@pytest.mark.parametrize('kind, size, height, direction', [
-    (PushKind.IMPULSE, 3.7, 0.8, 0.0), (PushKind.IMPULSE, 0.25, 1.3, math.pi), (PushKind.IMPULSE, 9.0, 1.1, -math.pi),
-    (PushKind.CONSTANT, 12.5, 0.6, 0.0), (PushKind.CONSTANT, 33.0, 1.45, math.pi), (PushKind.CONSTANT, 5.0, 1.1, 0.0),
-])
+@pytest.mark.parametrize('kind, size, height, direction',
+                         [(PushKind.IMPULSE, 3.7, 0.8, 0.0),
+                          (PushKind.IMPULSE, 0.25, 1.3, math.pi),
+                          (PushKind.IMPULSE, 9.0, 1.1, -math.pi),
+                          (PushKind.CONSTANT, 12.5, 0.6, 0.0),
+                          (PushKind.CONSTANT, 33.0, 1.45, math.pi),
+                          (PushKind.CONSTANT, 5.0, 1.1, 0.0), ])
 def test_running_push_uses_its_table(sagittal: ContactRobot, tables: dict, kind: PushKind,
                                      size: float, height: float, direction: float) -> None:
-    """A running impulse uses the impulse table, a constant push the constant table, interpolated
-    exactly as GainTable.lookup does at the estimate's size, height and direction."""
+    """
+    A running impulse uses the impulse table, a constant push the constant table.
+
+    Interpolated exactly as GainTable.lookup does at the estimate's size, height and direction.
+    """
     scheduler = _scheduler(sagittal, tables)
-    schedule = scheduler.schedule(_estimate(2.0, kind, size, height, direction, force=30.0, elapsed=0.05))
+    schedule = scheduler.schedule(
+        _estimate(2.0, kind, size, height, direction, force=30.0, elapsed=0.05))
     _assert_lookup(schedule, tables[kind], size, height, direction)
     assert (schedule.size, schedule.height, schedule.direction) == (size, height, direction)
     assert schedule.reason == ('impulse running' if kind is PushKind.IMPULSE else 'constant push')
 
 
 def test_ended_impulse_is_held_then_expires(sagittal: ContactRobot, tables: dict) -> None:
-    """After an impulse ends (force 0), its gains stay for impulse_hold seconds from the first
-    estimate that shows it ended, then the size-0 gains return; a new push resets the hold."""
+    """
+    After an impulse ends (force 0).
+
+    Its gains stay for impulse_hold seconds from the first estimate that shows it ended, then the
+    size-0 gains return; a new push resets the hold.
+    """
     scheduler = _scheduler(sagittal, tables, impulse_hold=0.5)
     impulse = tables[PushKind.IMPULSE]
     onset = 1.0
-    running = scheduler.schedule(_estimate(1.05, PushKind.IMPULSE, 4.0, 1.1, 0.0, force=40.0, elapsed=0.05))
+    running = scheduler.schedule(
+        _estimate(1.05, PushKind.IMPULSE, 4.0, 1.1, 0.0, force=40.0, elapsed=0.05))
     _assert_lookup(running, impulse, 4.0, 1.1, 0.0)
     for stamp in (1.12, 1.4, 1.61):
-        held = scheduler.schedule(_estimate(stamp, PushKind.IMPULSE, 4.2, 1.05, 0.0, elapsed=stamp - onset))
+        held = scheduler.schedule(
+            _estimate(stamp, PushKind.IMPULSE, 4.2, 1.05, 0.0, elapsed=stamp - onset))
         _assert_lookup(held, impulse, 4.2, 1.05, 0.0)
         assert held.reason.startswith('last impulse held')
     expired = scheduler.schedule(_estimate(1.62, PushKind.IMPULSE, 4.2, 1.05, 0.0, elapsed=0.62))
@@ -96,10 +116,11 @@ def test_ended_impulse_is_held_then_expires(sagittal: ContactRobot, tables: dict
     # the next impulse (seen only once it has ended) is held afresh
     again = scheduler.schedule(_estimate(2.5, PushKind.IMPULSE, 6.0, 0.5, math.pi, elapsed=0.2))
     _assert_lookup(again, impulse, 6.0, 0.5, math.pi)
-    _assert_lookup(scheduler.schedule(_estimate(2.99, PushKind.IMPULSE, 6.0, 0.5, math.pi, elapsed=0.69)),
-                   impulse, 6.0, 0.5, math.pi)
-    assert scheduler.schedule(_estimate(3.0, PushKind.IMPULSE, 6.0, 0.5, math.pi, elapsed=0.7)).reason == \
-        'impulse hold expired'
+    _assert_lookup(
+        scheduler.schedule(_estimate(2.99, PushKind.IMPULSE, 6.0, 0.5, math.pi, elapsed=0.69)),
+        impulse, 6.0, 0.5, math.pi)
+    late = _estimate(3.0, PushKind.IMPULSE, 6.0, 0.5, math.pi, elapsed=0.7)
+    assert scheduler.schedule(late).reason == 'impulse hold expired'
     # a running push in between restarts the hold
     scheduler.schedule(_estimate(3.5, PushKind.IMPULSE, 2.0, 0.5, 0.0, force=20.0, elapsed=0.0))
     held = scheduler.schedule(_estimate(3.9, PushKind.IMPULSE, 2.0, 0.5, 0.0, elapsed=0.4))
@@ -113,25 +134,33 @@ def test_zero_hold_drops_the_ended_impulse_at_once(sagittal: ContactRobot, table
     _assert_lookup(schedule, tables[PushKind.IMPULSE], 0.0, REST, 0.0)
 
 
-@pytest.mark.parametrize('kind, size, height, direction, clamped', [
-    (PushKind.IMPULSE, 40.0, 1.1, 0.0, ('size',)), (PushKind.IMPULSE, 3.0, 0.2, 0.0, ('height',)),
-    (PushKind.IMPULSE, 3.0, 1.1, 0.4, ('direction',)), (PushKind.CONSTANT, 90.0, 0.3, math.pi, ('size', 'height')),
-    (PushKind.CONSTANT, -2.0, 1.1, 0.0, ('size',)),
-])
+@pytest.mark.parametrize('kind, size, height, direction, clamped',
+                         [(PushKind.IMPULSE, 40.0, 1.1, 0.0, ('size', )),
+                          (PushKind.IMPULSE, 3.0, 0.2, 0.0, ('height', )),
+                          (PushKind.IMPULSE, 3.0, 1.1, 0.4, ('direction', )),
+                          (PushKind.CONSTANT, 90.0, 0.3, math.pi, ('size', 'height')),
+                          (PushKind.CONSTANT, -2.0, 1.1, 0.0, ('size', )), ])
 def test_push_outside_the_table_is_clamped(sagittal: ContactRobot, tables: dict, kind: PushKind,
                                            size: float, height: float, direction: float,
                                            clamped: tuple[str, ...]) -> None:
     """A push outside a table's grid is looked up at the edge and the clamped fields reported."""
-    schedule = _scheduler(sagittal, tables).schedule(_estimate(1.0, kind, size, height, direction, force=1.0))
+    schedule = _scheduler(sagittal,
+                          tables).schedule(_estimate(1.0, kind, size, height, direction,
+                                                     force=1.0))
     assert schedule.clamped == clamped
     _assert_lookup(schedule, tables[kind], size, height, direction)
 
 
 def test_non_recovering_region_is_flagged(sagittal: ContactRobot, tables: dict) -> None:
-    """A push whose table entries do not recover says so; one inside the recovering region does not."""
+    """
+    A push whose table entries do not recover says so.
+
+    One inside the recovering region does not.
+    """
     scheduler = _scheduler(sagittal, tables)
     bad = [e for e in tables[PushKind.CONSTANT].entries if not e.recovered_physical][0]
-    schedule = scheduler.schedule(_estimate(1.0, PushKind.CONSTANT, bad.size, bad.height, bad.direction, force=1.0))
+    schedule = scheduler.schedule(
+        _estimate(1.0, PushKind.CONSTANT, bad.size, bad.height, bad.direction, force=1.0))
     assert not schedule.recovers
     assert scheduler.schedule(_estimate(1.1, PushKind.CONSTANT, 5.0, 1.1, 0.0, force=5.0)).recovers
 
@@ -141,39 +170,50 @@ def test_command_order(sagittal: ContactRobot, tables: dict) -> None:
     scheduler = _scheduler(sagittal, tables, joints=('hip', 'ankle'))
     schedule = scheduler.schedule(_estimate(1.0, PushKind.CONSTANT, 30.0, 1.0, 0.0, force=30.0))
     gains, desired, efforts = scheduler.in_command_order(schedule)
-    assert scheduler.state_names == ('hip.position', 'ankle.position', 'hip.velocity', 'ankle.velocity')
+    assert scheduler.state_names == ('hip.position', 'ankle.position', 'hip.velocity',
+                                     'ankle.velocity')
     model_states = sagittal.state_names
     for r, effort in enumerate(('hip', 'ankle')):
         for c, state in enumerate(scheduler.state_names):
-            assert gains[r, c] == schedule.gains[sagittal.joint_names.index(effort), model_states.index(state)]
-    assert desired.tolist() == [schedule.desired[model_states.index(s)] for s in scheduler.state_names]
-    assert efforts.tolist() == [schedule.efforts[sagittal.joint_names.index(j)] for j in ('hip', 'ankle')]
+            assert gains[r, c] == schedule.gains[sagittal.joint_names.index(effort),
+                                                 model_states.index(state)]
+    assert desired.tolist() == [
+        schedule.desired[model_states.index(s)] for s in scheduler.state_names
+    ]
+    assert efforts.tolist() == [
+        schedule.efforts[sagittal.joint_names.index(j)] for j in ('hip', 'ankle')
+    ]
     same = _scheduler(sagittal, tables)
     np.testing.assert_array_equal(same.in_command_order(schedule)[0], schedule.gains)
 
 
 def test_stamps(sagittal: ContactRobot, tables: dict) -> None:
-    """An older estimate is scheduled but flagged; a stamp that is no time raises ConfigError;
-    time going back restarts an impulse hold."""
+    """
+    An older estimate is scheduled but flagged; a stamp that is no time raises ConfigError.
+
+    Time going back restarts an impulse hold.
+    """
     scheduler = _scheduler(sagittal, tables, impulse_hold=0.5)
     scheduler.schedule(_estimate(2.0, None))
     scheduler.schedule(_estimate(2.0, None))
     assert not scheduler.out_of_order
-    _assert_lookup(scheduler.schedule(_estimate(1.99, PushKind.CONSTANT, 10.0, 1.1, 0.0, force=10.0)),
-                   tables[PushKind.CONSTANT], 10.0, 1.1, 0.0)
+    _assert_lookup(
+        scheduler.schedule(_estimate(1.99, PushKind.CONSTANT, 10.0, 1.1, 0.0, force=10.0)),
+        tables[PushKind.CONSTANT], 10.0, 1.1, 0.0)
     assert scheduler.out_of_order
     for stamp in (-0.01, 2.0**31):
         with pytest.raises(ConfigError, match='not a time'):
             scheduler.schedule(_estimate(stamp, None))
     scheduler.schedule(_estimate(5.0, PushKind.IMPULSE, 3.0, 1.1, 0.0, elapsed=0.2))
-    assert scheduler.schedule(_estimate(5.6, PushKind.IMPULSE, 3.0, 1.1, 0.0, elapsed=0.8)).reason == \
-        'impulse hold expired'
+    late = _estimate(5.6, PushKind.IMPULSE, 3.0, 1.1, 0.0, elapsed=0.8)
+    assert scheduler.schedule(late).reason == 'impulse hold expired'
     held = scheduler.schedule(_estimate(1.0, PushKind.IMPULSE, 3.0, 1.1, 0.0, elapsed=0.3))
     assert held.reason.startswith('last impulse held') and scheduler.out_of_order
 
 
 @pytest.mark.parametrize('field, value', [('impulse_hold', -1.0), ('impulse_hold', math.inf),
-                                          ('rest_height', math.nan), ('joints', ()), ('joints', ('hip', 'hip'))])
+                                          ('rest_height', math.nan), ('joints', ()),
+                                          ('joints', ('hip', 'hip'))])
 def test_settings_validation_names_the_parameter(field: str, value: object) -> None:
     """Bad settings raise ConfigError naming the parameter."""
     with pytest.raises(ConfigError, match=f"'{field}'"):
@@ -187,8 +227,12 @@ def test_joints_must_be_the_models(sagittal: ContactRobot, tables: dict) -> None
 
 
 def test_tables_are_checked(sagittal: ContactRobot, tables: dict) -> None:
-    """Swapped tables, a table made for another URDF or in another state order raise TableError
-    naming the file."""
+    """
+    Wrong tables raise TableError naming the file.
+
+    Swapped tables, a table made for another URDF or in another state order raise TableError
+    naming the file.
+    """
     settings = SchedulerSettings()
     impulse, constant = tables[PushKind.IMPULSE], tables[PushKind.CONSTANT]
     with pytest.raises(TableError, match='sagittal_constant.json.*given as the impulse table'):
@@ -201,19 +245,26 @@ def test_tables_are_checked(sagittal: ContactRobot, tables: dict) -> None:
 
 
 def test_lateral_schedule_carries_the_knee_forces() -> None:
-    """On the lateral model's upright-LQR tables every schedule holds u_d, the knees' upright force,
-    permuted to the joints parameter like K and x_d; sideways pushes look up without clamping."""
+    """
+    On the lateral model's upright-LQR tables every schedule holds u_d, the knees' upright force.
+
+    Permuted to the joints parameter like K and x_d; sideways pushes look up without clamping.
+    """
     lateral = robot('lateral')
     tables = upright_lqr_tables(lateral)
     joints = tuple(reversed(lateral.joint_names))
-    scheduler = GainScheduler(lateral, SchedulerSettings(model=str(lateral.spec.path), joints=joints,
-                                                         rest_height=lateral.head_height()),
-                              tables[PushKind.IMPULSE], tables[PushKind.CONSTANT])
+    scheduler = GainScheduler(
+        lateral,
+        SchedulerSettings(model=str(lateral.spec.path), joints=joints,
+                          rest_height=lateral.head_height()), tables[PushKind.IMPULSE],
+        tables[PushKind.CONSTANT])
     upright = Statics(lateral).upright.efforts
-    for estimate in (_estimate(1.0, None), _estimate(1.1, PushKind.IMPULSE, 4.0, 1.0, math.pi / 2, force=40.0),
+    for estimate in (_estimate(1.0, None),
+                     _estimate(1.1, PushKind.IMPULSE, 4.0, 1.0, math.pi / 2, force=40.0),
                      _estimate(1.2, PushKind.CONSTANT, 15.0, 0.5, -math.pi / 2, force=15.0)):
         schedule = scheduler.schedule(estimate)
-        np.testing.assert_allclose(schedule.efforts, upright, rtol=1e-12)  # interpolated between equal entries
+        np.testing.assert_allclose(schedule.efforts, upright,
+                                   rtol=1e-12)  # interpolated between equal entries
         assert schedule.clamped == ()
         _, _, efforts = scheduler.in_command_order(schedule)
         np.testing.assert_array_equal(efforts, schedule.efforts[::-1])

@@ -1,32 +1,34 @@
-"""The simulator's engine: settings, joint order, push schedule, falls, reset, speed, contact
-phases and events, and equivalence with the compiled rollouts the sagittal gain tables are
-optimised with.  The engine runs every model (factory.CASES) through ContactDynamics."""
-import math
-import time
+"""
+The simulator's engine: settings, joint order, push schedule, falls, reset, speed.
+
+Contact phases and events, and equivalence with the compiled rollouts the sagittal gain tables are
+optimised with. The engine runs every model (factory.CASES) through ContactDynamics.
+"""
 from dataclasses import replace
+import math
 from pathlib import Path
+import time
 
-import numpy as np
-import pinocchio as pin
-import pytest
-
-from factory import CASES, ModelCase, robot
 from balance_ros.core.control.law import control_torque, foot_bounds
 from balance_ros.core.dynamics.contact import ContactDynamics, ContactState, StepResult
 from balance_ros.core.dynamics.rigid import GroundReaction
-from balance_ros.core.model.contact_robot import ContactRobot
-from balance_ros.core.optimization.config import load_optimize_config
-from balance_ros.core.errors import ConfigError
-from balance_ros.core.io.interfaces import PushWrench
-from balance_ros.core.model.robot import RobotModel
-from balance_ros.core.model.push import Push, PushKind, force_profile
-from balance_ros.core.optimization.constrained_lqr import lqr_gains
-from balance_ros.core.optimization.statics import Statics
-from balance_ros.core.optimization.rollout import RolloutFactory
-from balance_ros.core.model.joints import JointOrder
 from balance_ros.core.dynamics.simulation import (
     LoopStatistics, RequestOutcome, Sample, Simulation, SimulatorSettings,
 )
+from balance_ros.core.errors import ConfigError
+from balance_ros.core.io.interfaces import PushWrench
+from balance_ros.core.model.contact_robot import ContactRobot
+from balance_ros.core.model.joints import JointOrder
+from balance_ros.core.model.push import force_profile, Push, PushKind
+from balance_ros.core.model.robot import RobotModel
+from balance_ros.core.optimization.config import load_optimize_config
+from balance_ros.core.optimization.constrained_lqr import lqr_gains
+from balance_ros.core.optimization.rollout import RolloutFactory
+from balance_ros.core.optimization.statics import Statics
+from factory import CASES, ModelCase, robot
+import numpy as np
+import pinocchio as pin
+import pytest
 
 HEAD = 1.4918
 UPRIGHT_K = np.array([[691.0, 156.0, 207.0, 53.0], [119.0, 140.0, 43.0, 28.0]])
@@ -40,7 +42,7 @@ def wrench(size: float, height: float, direction: float = 0.0) -> tuple[np.ndarr
 
 @pytest.fixture(scope='module')
 def sagittal() -> ContactRobot:
-    """The sagittal model file's robot (the bolted foot on the planar base)."""
+    """Return the sagittal model file's robot (the bolted foot on the planar base)."""
     return robot('sagittal')
 
 
@@ -50,18 +52,26 @@ def case(request: pytest.FixtureRequest) -> ModelCase:
 
 
 def engine(model: ContactRobot, **settings: object) -> Simulation:
-    """An engine with the model's own joints, period and physics step, and the given settings."""
+    """
+    Return an engine with the model's own joints, period and physics step.
+
+    And the given settings.
+    """
     defaults = {'joints': model.joint_names, 'control_period': model.spec.control_period,
                 'physics_dt': model.spec.physics_dt}
     return Simulation(model, SimulatorSettings(**{**defaults, **settings}))
 
 
 def full_state(model: ContactRobot, sample: Sample) -> tuple[np.ndarray, np.ndarray]:
-    """The full configuration and velocity (base included) of a sample, its push contact on its
-    upright anchor."""
+    """
+    Return the full configuration and velocity (base included) of a sample.
+
+    Its push contact on its upright anchor.
+    """
     dynamics = ContactDynamics(model)
     contact = model.spec.push_contact
-    q = dynamics.configuration_on(sample.position, contact, dynamics.standing_state().anchor(contact))
+    q = dynamics.configuration_on(sample.position, contact,
+                                  dynamics.standing_state().anchor(contact))
     return q, dynamics.velocity_on(q, sample.velocity, contact)
 
 
@@ -99,7 +109,8 @@ def test_settings_name_the_bad_parameter(values: dict, parameter: str) -> None:
 def test_settings_defaults() -> None:
     """The defaults are valid: lockstep, 1 ms physics, ten physics steps per 10 ms period."""
     st = SimulatorSettings()
-    assert (st.mode, st.physics_dt, st.substeps, st.initial_positions) == ('lockstep', 0.001, 10, ())
+    assert (st.mode, st.physics_dt, st.substeps, st.initial_positions) == ('lockstep', 0.001, 10,
+                                                                           ())
 
 
 @pytest.mark.parametrize('joints', [('ankle', 'knee'), ('ankle',), ('ankle', 'hip', 'knee')])
@@ -120,7 +131,8 @@ def test_initial_positions_must_stand_on_every_foot() -> None:
     lateral = robot('lateral')
     bent = np.zeros(lateral.nu)
     bent[lateral.joint_names.index('left_hip')] = 0.1
-    with pytest.raises(ConfigError, match="parameter 'initial_positions'.*'right_foot' is not flat"):
+    with pytest.raises(ConfigError,
+                       match="parameter 'initial_positions'.*'right_foot' is not flat"):
         engine(lateral, initial_positions=tuple(bent))
 
 
@@ -165,14 +177,19 @@ def one_second_factory(sagittal_model: RobotModel, optimize_config_path: Path) -
 
 def test_engine_reproduces_the_compiled_rollout(sagittal: ContactRobot, sagittal_model: RobotModel,
                                                 one_second_factory: RolloutFactory) -> None:
-    """Fed the rollout's per-period torques and its push, the engine (the contact model's bolted
-    foot) follows the fixed-base rollout's trajectory and foot load to 1e-6 over 1 s (the same
-    physics: the contact solver's proximal damping changes the 14th digit)."""
+    """
+    Fed the rollout's per-period torques and its push.
+
+    The engine (the contact model's bolted foot) follows the fixed-base rollout's trajectory and
+    foot load to 1e-6 over 1 s (the same physics: the contact solver's proximal damping changes the
+    14th digit).
+    """
     st = one_second_factory.settings
     start = np.array([0.05, -0.08, 0.0, 0.0])
     push = Push(PushKind.IMPULSE, 8.0, HEAD, 0.0, start=0.2)
     profile = force_profile([push], st.control_period, st.periods)
-    trace = one_second_factory.simulate(UPRIGHT_K, np.zeros(4), start, profile, sagittal_model.push_point(HEAD))
+    trace = one_second_factory.simulate(UPRIGHT_K, np.zeros(4), start, profile,
+                                        sagittal_model.push_point(HEAD))
     sim = engine(sagittal, initial_positions=tuple(start[:2]))
     assert sim.request(0.2, *wrench(push.force, HEAD)).accepted
     assert sim.request(0.3, np.zeros(3), np.zeros(3)).accepted
@@ -197,8 +214,11 @@ def energy(model: ContactRobot, sample: Sample) -> float:
 
 
 def test_zero_torque_conserves_energy_until_the_fall(sagittal: ContactRobot) -> None:
-    """Without torque or push the (symplectic) integration keeps the energy within 0.2 J
-    while the robot falls from a small lean, gaining ~40 J of kinetic energy."""
+    """
+    Without torque or push the (symplectic) integration keeps the energy within 0.2 J.
+
+    While the robot falls from a small lean, gaining ~40 J of kinetic energy.
+    """
     sim = engine(sagittal, initial_positions=(0.02, 0.0))
     e0 = energy(sagittal, sim.sample())
     samples = []
@@ -214,10 +234,13 @@ def test_zero_torque_conserves_energy_until_the_fall(sagittal: ContactRobot) -> 
 
 @pytest.mark.parametrize('height', [0.5, 1.1])
 def test_constant_push_does_work_at_its_point(case: ModelCase, height: float) -> None:
-    """With a constant push and the held upright efforts, the energy gained (springs included) is
-    the push's work F · Δp at the point it acts on, plus the efforts' work, less what the knee
-    dampers dissipate: the push acts where it should (on the lateral model's left leg at 0.5 m,
-    its torso at 1.1 m)."""
+    """
+    With a constant push and the held upright efforts.
+
+    The energy gained (springs included) is the push's work F · Δp at the point it acts on, plus
+    the efforts' work, less what the knee dampers dissipate: the push acts where it should (on the
+    lateral model's left leg at 0.5 m, its torso at 1.1 m).
+    """
     model = robot(case.name)
     force = 30.0
     sim = engine(model)
@@ -254,8 +277,12 @@ def test_foot_wrench_is_the_last_physics_steps_ground_reaction(sagittal: Contact
 
 
 def test_rest_holds_every_model_still_on_all_its_feet(case: ModelCase) -> None:
-    """Rest is every foot down at the upright efforts (the lateral knees carry their share of the
-    weight): it stays still, the feet share the weight, and no contact event happens."""
+    """
+    Rest is every foot down at the upright efforts.
+
+    (the lateral knees carry their share of the weight): it stays still, the feet share the weight,
+    and no contact event happens.
+    """
     model = robot(case.name)
     sim = engine(model)
     upright = Statics(model).upright.efforts
@@ -273,9 +300,13 @@ def test_rest_holds_every_model_still_on_all_its_feet(case: ModelCase) -> None:
 
 
 def test_foot_lift_and_touchdown_are_sampled_events() -> None:
-    """A sideways head impulse under the upright LQR (per-foot clip) lifts the lateral model's far foot: the
-    samples carry the phase without it, each period's events (lift-off then touchdown, stamped
-    inside the period that ends at the sample) and a zero wrench for the foot in the air."""
+    """
+    A sideways head impulse under the upright LQR.
+
+    (per-foot clip) lifts the lateral model's far foot: the samples carry the phase without it,
+    each period's events (lift-off then touchdown, stamped inside the period that ends at the
+    sample) and a zero wrench for the foot in the air.
+    """
     lateral = robot('lateral')
     statics = Statics(lateral)
     gains = lqr_gains(statics.dynamics, statics.upright, np.zeros(3), None)
@@ -288,8 +319,9 @@ def test_foot_lift_and_touchdown_are_sampled_events() -> None:
         now = sim.sample()
         normals = [now.reactions[c.name].normal for c in lateral.contacts]
         bounds = foot_bounds(lateral.effort_limit, lateral.foot_levers(), normals, 0.95)
-        sim.command(control_torque(gains, np.concatenate([now.position, now.velocity]), np.zeros(lateral.nx),
-                                   bounds, desired_effort=statics.upright.efforts))
+        sim.command(
+            control_torque(gains, np.concatenate([now.position, now.velocity]),
+                           np.zeros(lateral.nx), bounds, desired_effort=statics.upright.efforts))
         sample = sim.step_period()
         for when, event in sample.events:
             assert sample.time - lateral.spec.control_period < when <= sample.time + 1e-12
@@ -336,8 +368,11 @@ def test_physics_step_is_fast_enough_for_1khz(case: ModelCase) -> None:
 # ---- push requests
 
 def test_future_requests_apply_exactly_at_their_stamps(sagittal: ContactRobot) -> None:
-    """Queued requests start at the first physics step at or after their stamp, even inside a
-    period: the trajectory equals stepping the dynamics by hand with the push on steps 53..80."""
+    """
+    Queued requests start at the first physics step at or after their stamp, even inside a period.
+
+    The trajectory equals stepping the dynamics by hand with the push on steps 53..80.
+    """
     f, m = wrench(60.0, HEAD)
     sim = engine(sagittal)
     assert sim.request(0.053, f, m).accepted
@@ -346,19 +381,24 @@ def test_future_requests_apply_exactly_at_their_stamps(sagittal: ContactRobot) -
     dynamics, point = ContactDynamics(sagittal), sagittal.push_point(HEAD)
     state = dynamics.standing_state()
     for step in range(120):
-        state = dynamics.step(state, np.zeros(2), f if 53 <= step < 81 else np.zeros(3), point, 0.001).state
+        state = dynamics.step(state, np.zeros(2), f if 53 <= step < 81 else np.zeros(3), point,
+                              0.001).state
         if (step + 1) % 10 == 0:
             sample = samples[(step + 1) // 10 - 1]
             np.testing.assert_allclose(np.concatenate([sample.position, sample.velocity]),
-                                       sagittal.controller_state(state.q, state.v), atol=1e-12, rtol=0)
+                                       sagittal.controller_state(state.q, state.v), atol=1e-12,
+                                       rtol=0)
     applied = {round(s.time, 3): s.push_force[0] for s in samples}
     assert [applied[t] for t in (0.05, 0.06, 0.08, 0.09)] == [0.0, 60.0, 60.0, 0.0]
     assert np.max(np.abs(state.q[sagittal.q_index])) > 1e-4
 
 
 def test_request_at_a_boundary_shows_at_that_stamp(sagittal: ContactRobot) -> None:
-    """/push/applied is the push in force from the sample's time on: a request stamped t_k
-    appears in the sample at t_k, with its moment about the sole origin."""
+    """
+    /push/applied is the push in force from the sample's time on.
+
+    A request stamped t_k appears in the sample at t_k, with its moment about the sole origin.
+    """
     f, m = wrench(40.0, 1.1, math.pi)
     sim = engine(sagittal)
     sim.request(0.05, f, m)
@@ -382,7 +422,11 @@ def test_zero_stamp_means_now_and_holds(sagittal: ContactRobot) -> None:
 
 
 def test_requests_are_applied_in_stamp_order(sagittal: ContactRobot) -> None:
-    """Future requests arriving out of order are sorted; a second one at a queued stamp replaces it."""
+    """
+    Future requests arriving out of order are sorted.
+
+    A second one at a queued stamp replaces it.
+    """
     sim = engine(sagittal)
     sim.request(0.04, *wrench(30.0, HEAD))
     sim.request(0.02, *wrench(10.0, HEAD))
@@ -393,8 +437,11 @@ def test_requests_are_applied_in_stamp_order(sagittal: ContactRobot) -> None:
 
 
 def test_stale_requests_are_rejected_late_ones_applied_now(sagittal: ContactRobot) -> None:
-    """A stamp before the last applied push is rejected; one in the past but after it is
-    applied at once and reported late."""
+    """
+    A stamp before the last applied push is rejected.
+
+    One in the past but after it is applied at once and reported late.
+    """
     sim = engine(sagittal)
     sim.request(0.05, *wrench(30.0, HEAD))
     run_to(sim, 0.1)
@@ -405,7 +452,8 @@ def test_stale_requests_are_rejected_late_ones_applied_now(sagittal: ContactRobo
     late = sim.request(0.07, *wrench(15.0, HEAD))
     assert late.accepted and 'late' in late.problem
     assert sim.sample().push_force[0] == pytest.approx(15.0)
-    assert not sim.request(0.06, *wrench(15.0, HEAD)).accepted  # now before the last applied (0.07)
+    assert not sim.request(0.06, *wrench(15.0,
+                                         HEAD)).accepted  # now before the last applied (0.07)
 
 
 @pytest.mark.parametrize(('force', 'moment', 'message'), [
@@ -431,8 +479,12 @@ def test_bad_wrenches_are_rejected_with_a_reason(
 
 
 def test_pushes_in_the_lateral_plane_apply_at_every_height() -> None:
-    """The lateral model takes sideways pushes (±π/2) at its legs and torso; a forward push at the
-    left leg, whose line of action misses the body (the leg is 0.0889 m to the side), is refused."""
+    """
+    The lateral model takes sideways pushes (±π/2) at its legs and torso.
+
+    A forward push at the left leg, whose line of action misses the body (the leg is 0.0889 m to
+    the side), is refused.
+    """
     lateral = robot('lateral')
     sim = engine(lateral)
     for height in (0.3, 0.5, 1.0, lateral.head_height()):
@@ -448,8 +500,11 @@ def test_pushes_in_the_lateral_plane_apply_at_every_height() -> None:
 # ---- falls and reset
 
 def test_fall_freezes_the_robot_where_it_fell(sagittal: ContactRobot) -> None:
-    """Leaving a joint limit sets the fall reason; positions then stay, velocities read zero,
-    while time and the push schedule go on."""
+    """
+    Leaving a joint limit sets the fall reason.
+
+    Positions then stay, velocities read zero, while time and the push schedule go on.
+    """
     sim = engine(sagittal)
     sim.command(np.array([0.0, -157.0]))  # full hip torque bends the trunk forward past -2.18 rad
     while sim.fall is None and sim.time < 2.0:
@@ -469,7 +524,11 @@ def test_fall_freezes_the_robot_where_it_fell(sagittal: ContactRobot) -> None:
 def test_non_finite_state_is_a_fall_keeping_the_last_finite_state(
     sagittal: ContactRobot, monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    """If the integration ever produced NaN, the engine reports it and keeps the last finite state."""
+    """
+    If the integration ever produced NaN.
+
+    The engine reports it and keeps the last finite state.
+    """
     sim = engine(sagittal, initial_positions=(0.1, -0.1))
     sim.step_period()
     good = sim.sample()
@@ -488,8 +547,11 @@ def test_non_finite_state_is_a_fall_keeping_the_last_finite_state(
 
 
 def test_reset_returns_to_rest(sagittal: ContactRobot) -> None:
-    """reset(): rest posture, zero velocity and torque, pushes (also queued) and fall cleared;
-    time goes on, earlier stamps are stale; upright rest with zero torque stays exactly still."""
+    """
+    reset(): rest posture, zero velocity and torque, pushes (also queued) and fall cleared.
+
+    Time goes on, earlier stamps are stale; upright rest with zero torque stays exactly still.
+    """
     sim = engine(sagittal)
     sim.request(0.0, *wrench(50.0, HEAD))
     sim.request(0.5, *wrench(5.0, HEAD))
@@ -522,9 +584,14 @@ def test_reset_goes_to_the_configured_initial_posture(sagittal: ContactRobot) ->
 # ---- loop statistics
 
 def test_loop_statistics_window() -> None:
-    """Percentiles and maximum over the last `window` latencies; real-time factor over the window."""
+    """
+    Percentiles and maximum over the last `window` latencies.
+
+    real-time factor over the window.
+    """
     stats = LoopStatistics(window=100)
-    assert math.isnan(stats.summary()['latency_p50_ms']) and math.isnan(stats.summary()['real_time_factor'])
+    assert math.isnan(stats.summary()['latency_p50_ms']) and math.isnan(
+        stats.summary()['real_time_factor'])
     for ms in [500.0] * 50 + list(range(1, 101)):
         stats.latency(ms / 1e3)
     for k in range(200):
@@ -535,4 +602,5 @@ def test_loop_statistics_window() -> None:
     assert summary['latency_p99_ms'] == pytest.approx(99.01)
     assert summary['latency_max_ms'] == pytest.approx(100.0)
     assert summary['real_time_factor'] == pytest.approx(2.0)
-    assert (summary['periods'], summary['late_periods'], summary['latency_samples']) == (200, 1, 100)
+    assert (summary['periods'], summary['late_periods'], summary['latency_samples']) == (200, 1,
+                                                                                         100)

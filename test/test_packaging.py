@@ -1,13 +1,13 @@
 """The repository is a valid ament_python package that colcon builds and installs completely."""
 import json
 import os
+from pathlib import Path
 import shutil
 import subprocess
 import sys
-from pathlib import Path
 
-import pytest
 from catkin_pkg.package import parse_package
+import pytest
 
 PACKAGE = 'balance_ros'
 SHARE_DIRS = ('config', 'urdf', 'gain_tables', 'bags', 'launch')
@@ -25,14 +25,22 @@ print(json.dumps({'entry_points': captured['entry_points']}))
 """
 
 
-def console_script_names(repo_root: Path) -> list[str]:
-    """Names of the console scripts declared in setup.py's entry points."""
+def console_scripts(repo_root: Path) -> dict[str, str]:
+    """setup.py's console scripts: name -> 'module:function'."""
     out = subprocess.run(
         [sys.executable, '-c', CAPTURE_SETUP_KWARGS],
         cwd=repo_root, capture_output=True, text=True, check=True, timeout=60,
     ).stdout
     scripts = json.loads(out.splitlines()[-1])['entry_points']['console_scripts']
-    return [spec.split('=', 1)[0].strip() for spec in scripts]
+    return {
+        name.strip(): target.strip()
+        for name, target in (spec.split('=', 1) for spec in scripts)
+    }
+
+
+def console_script_names(repo_root: Path) -> list[str]:
+    """Names of the console scripts declared in setup.py's entry points."""
+    return list(console_scripts(repo_root))
 
 
 def package_files(repo_root: Path) -> list[Path]:
@@ -54,7 +62,8 @@ def share_files(repo_root: Path) -> list[Path]:
 def install_dir(
     request: pytest.FixtureRequest, repo_root: Path, tmp_path_factory: pytest.TempPathFactory,
 ) -> Path:
-    """Build a copy of the package with colcon in a temporary workspace; return its install base.
+    """
+    Build a copy of the package with colcon in a temporary workspace; return its install base.
 
     Both the plain build (as on a robot) and `--symlink-install` (as developers build) are covered.
     """
@@ -79,7 +88,8 @@ def install_dir(
          *(['--symlink-install'] if request.param else [])],
         cwd=workspace, env=env, capture_output=True, text=True, timeout=BUILD_TIMEOUT_S,
     )
-    assert result.returncode == 0, f'colcon build failed:\n{result.stdout[-4000:]}\n{result.stderr[-4000:]}'
+    assert result.returncode == 0, ('colcon build '
+                                    f'failed:\n{result.stdout[-4000:]}\n{result.stderr[-4000:]}')
     return workspace / 'install'
 
 
@@ -92,7 +102,7 @@ def test_package_xml_is_valid_ament_python(repo_root: Path) -> None:
 
 
 def test_colcon_identifies_ament_python(repo_root: Path) -> None:
-    """colcon sees the repository as a ros.ament_python package, not a plain Python one."""
+    """Colcon sees the repository as a ros.ament_python package, not a plain Python one."""
     bin_dir = Path(sys.executable).parent
     result = subprocess.run(
         [str(bin_dir / 'colcon'), 'list', '--base-paths', str(repo_root)],
@@ -121,7 +131,11 @@ def test_ament_index_marker_and_manifest_installed(install_dir: Path) -> None:
 
 
 def test_share_dirs_installed(repo_root: Path, install_dir: Path) -> None:
-    """Every file under config/, urdf/, gain_tables/, bags/ and launch/ lands in share/balance_ros/."""
+    """
+    Every file under config/, urdf/, gain_tables/.
+
+    bags/ and launch/ lands in share/balance_ros/.
+    """
     share = install_dir / PACKAGE / 'share' / PACKAGE
     missing = [str(rel) for rel in share_files(repo_root) if not (share / rel).is_file()]
     assert not missing, f'not installed under {share}: {missing}'
@@ -138,3 +152,17 @@ def test_ament_index_finds_share_dir(install_dir: Path) -> None:
         capture_output=True, text=True, check=True, timeout=60,
     )
     assert Path(result.stdout.strip()).resolve() == (prefix / 'share' / PACKAGE).resolve()
+
+
+def test_node_executables_go_through_the_launcher(repo_root: Path) -> None:
+    """
+    Every node executable of setup.py is the launcher's function.
+
+    Of its name (shutdown signals caught before the node's imports), and the launcher knows exactly
+    those.
+    """
+    from balance_ros.nodes import launcher
+
+    nodes = {name: target for name, target in console_scripts(repo_root).items()
+             if target.startswith('balance_ros.nodes')}
+    assert nodes == {name: f'balance_ros.nodes.launcher:{name}' for name in launcher.EXECUTABLES}

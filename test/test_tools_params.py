@@ -1,63 +1,84 @@
-"""config/<model>.yaml are generated from the node settings classes and the model files and must stay in step."""
+"""
+The generated parameter files stay in step with the code.
+
+config/<model>.yaml are generated from the node settings classes and the model files and must
+stay in step.
+"""
 
 from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
 
-import pytest
-import yaml
-
 from balance_ros.core.parameters import COMMON
 from balance_ros.core.settings import RobotSettings
-from balance_ros.tools.params import NODE_SETTINGS, file_values, model_files, parameter_file, render
+from balance_ros.tools.params import (
+    file_values, model_files, NODE_SETTINGS, parameter_file, render,
+)
+import pytest
+import yaml
 
 MODEL_FILES = model_files()
 
 
 def test_every_model_file_has_a_parameter_file(repo_root: Path) -> None:
     """One parameter file per shipped model file, the sagittal and the lateral one at least."""
-    assert {p.stem for p in MODEL_FILES} >= {"sagittal", "lateral"}
-    assert {parameter_file(p) for p in MODEL_FILES} <= {p.relative_to(repo_root) for p in (repo_root / "config").glob("*.yaml")}
+    assert {p.stem for p in MODEL_FILES} >= {'sagittal', 'lateral'}
+    assert {parameter_file(p)
+            for p in MODEL_FILES
+            } <= {p.relative_to(repo_root)
+                  for p in (repo_root / 'config').glob('*.yaml')}
 
 
-@pytest.mark.parametrize("model_file", MODEL_FILES, ids=[p.stem for p in MODEL_FILES])
+@pytest.mark.parametrize('model_file', MODEL_FILES, ids=[p.stem for p in MODEL_FILES])
 def test_parameter_file_is_up_to_date(repo_root: Path, model_file: Path) -> None:
     """Regenerate with `balance-params` after changing a settings class or a model file."""
     assert (repo_root / parameter_file(model_file)).read_text() == render(model_file)
 
 
-@pytest.mark.parametrize("model_file", MODEL_FILES, ids=[p.stem for p in MODEL_FILES])
-def test_every_parameter_is_a_settings_field_with_its_value(repo_root: Path, model_file: Path) -> None:
-    """Each node section lists exactly its settings' fields (common robot fields under /**), each
-    with the model's value, this simulation's value or else the settings' default."""
+@pytest.mark.parametrize('model_file', MODEL_FILES, ids=[p.stem for p in MODEL_FILES])
+def test_every_parameter_is_a_settings_field_with_its_value(repo_root: Path,
+                                                            model_file: Path) -> None:
+    """
+    Each node section lists exactly its settings' fields (common robot fields under /**).
+
+    Each with the model's value, this simulation's value or else the settings' default.
+    """
     doc = yaml.safe_load((repo_root / parameter_file(model_file)).read_text())
     values = file_values(model_file)
-    common = doc["/**"]["ros__parameters"]
+    common = doc['/**']['ros__parameters']
     robot = {f.name: f.default for f in dataclasses.fields(RobotSettings)}
-    assert set(common) == {"use_sim_time", *robot}  # every robot field has a model value
+    assert set(common) == {'use_sim_time', *robot}  # every robot field has a model value
     for name in robot:
         expected = values[COMMON][name]
         assert common[name] == (list(expected) if isinstance(expected, tuple) else expected), name
     for node, cls in NODE_SETTINGS.items():
         fields = {f.name: f for f in dataclasses.fields(cls) if f.name not in robot}
-        written = doc[node]["ros__parameters"] or {}
+        written = doc[node]['ros__parameters'] or {}
         empty = {n for n, f in fields.items() if values[node].get(n, f.default) == ()}
         assert set(written) == set(fields) - empty, node
         for name, value in written.items():
             expected = values[node].get(name, fields[name].default)
-            assert value == (list(expected) if isinstance(expected, tuple) else expected), (node, name)
+            assert value == (list(expected) if isinstance(expected, tuple) else expected), (node,
+                                                                                            name)
 
 
 def test_the_lateral_file_names_its_feet_joints_and_rate(repo_root: Path) -> None:
-    """The lateral file: 7 joints in the paper's order, a wrench topic per foot (recorded with its
-    type), 1 ms control, its own tables and head height."""
-    doc = yaml.safe_load((repo_root / "config" / "lateral.yaml").read_text())
-    common = doc["/**"]["ros__parameters"]
-    assert common["joints"] == ["left_ankle", "left_knee", "left_hip", "waist", "right_hip", "right_knee",
-                                "right_ankle"]
-    assert common["foot_wrench_topics"] == ["/left_foot/wrench", "/right_foot/wrench"]
-    assert common["control_period"] == 0.001 and doc["push_estimator"]["ros__parameters"]["wrench_window"] == 0.001
-    assert doc["gain_scheduler"]["ros__parameters"]["impulse_table"] == "gain_tables/lateral_impulse.json"
-    assert doc["gain_scheduler"]["ros__parameters"]["rest_height"] == pytest.approx(1.314)
-    assert "/right_foot/wrench:geometry_msgs/msg/WrenchStamped" in doc["recorder"]["ros__parameters"]["topics"]
+    """
+    The lateral file: 7 joints in the paper's order.
+
+    A wrench topic per foot (recorded with its type), 1 ms control, its own tables and head height.
+    """
+    doc = yaml.safe_load((repo_root / 'config' / 'lateral.yaml').read_text())
+    common = doc['/**']['ros__parameters']
+    assert common['joints'] == [
+        'left_ankle', 'left_knee', 'left_hip', 'waist', 'right_hip', 'right_knee', 'right_ankle'
+    ]
+    assert common['foot_wrench_topics'] == ['/left_foot/wrench', '/right_foot/wrench']
+    assert common['control_period'] == 0.001 and doc['push_estimator']['ros__parameters'][
+        'wrench_window'] == 0.001
+    assert doc['gain_scheduler']['ros__parameters'][
+        'impulse_table'] == 'gain_tables/lateral_impulse.json'
+    assert doc['gain_scheduler']['ros__parameters']['rest_height'] == pytest.approx(1.314)
+    assert '/right_foot/wrench:geometry_msgs/msg/WrenchStamped' in doc['recorder'][
+        'ros__parameters']['topics']

@@ -1,1 +1,5 @@
-"""ROS-free core: models, dynamics, equilibria, LQR, optimisation, gain tables, estimation, control law, bag I/O."""
+"""
+ROS-free core: models, dynamics, equilibria, LQR, optimisation, gain tables, estimation.
+
+Control law, bag I/O.
+"""

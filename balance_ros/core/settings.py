@@ -1,24 +1,24 @@
-"""Settings objects of the nodes: frozen dataclasses whose fields are the ROS parameters.
+"""
+Settings objects of the nodes: frozen dataclasses whose fields are the ROS parameters.
 
-Each field carries its documentation (``setting(default, doc)``); nodes declare one parameter
-per field with that default and description, and ``__post_init__`` validation turns a bad
-value into a ConfigError that names the parameter.
+Each field carries its documentation, its range if it is a number with one, and whether its node
+applies a change at run time (``setting(default, doc, within, dynamic)``); nodes declare one
+parameter per field with that default, type, range and description (read-only unless dynamic),
+and ``__post_init__`` validation (the ranges: :class:`Settings`) turns a bad value into a
+ConfigError that names the parameter.
 """
 
 from __future__ import annotations
 
-import dataclasses
-import math
 from collections.abc import Sequence
+import dataclasses
+import functools
+import math
+import typing
 from typing import Any
 
 from balance_ros.core.errors import ConfigError
 from balance_ros.core.io.interfaces import foot_wrench_topic
-
-
-def setting(default: Any, doc: str) -> Any:
-    """A settings field with a default and its documentation (the parameter description)."""
-    return dataclasses.field(default=default, metadata={"doc": doc})
 
 
 def require(condition: bool, name: str, value: Any, what: str) -> None:
@@ -27,40 +27,112 @@ def require(condition: bool, name: str, value: Any, what: str) -> None:
         raise ConfigError(f"parameter '{name}' = {value!r}: {what}")
 
 
-def positive(name: str, value: float) -> None:
-    """A finite number > 0."""
-    require(isinstance(value, (int, float)) and math.isfinite(value) and value > 0, name, value,
-            "must be a finite number > 0")
+@dataclasses.dataclass(frozen=True)
+class Range:
+    """
+    The interval [low, high] a numeric setting lies in, ``low`` itself excluded when ``open_low``.
+
+    The settings' validation, and its ROS parameter's range (which cannot exclude an end).
+    """
+
+    low: float
+    high: float = math.inf
+    open_low: bool = False
+
+    def __str__(self) -> str:
+        if math.isinf(self.high):
+            return f'> {self.low:g}' if self.open_low else f'>= {self.low:g}'
+        return f"in {'(' if self.open_low else '['}{self.low:g}, {self.high:g}]"
+
+    def contains(self, value: Any, integer: bool) -> bool:
+        """
+        Whether ``value`` is a finite number (an int if ``integer``; never a bool).
+
+        In the range.
+        """
+        if isinstance(value, bool) or not isinstance(value, int if integer else (int, float)):
+            return False
+        above = value > self.low if self.open_low else value >= self.low
+        return math.isfinite(value) and above and value <= self.high
+
+
+def setting(default: Any, doc: str, within: Range | None = None, dynamic: bool = False) -> Any:
+    """
+    Return a settings field with a default, its documentation (the parameter description).
+
+    Its range and whether its node applies a change at run time (``ros2 param set``; else
+    read-only).
+    """
+    return dataclasses.field(default=default,
+                             metadata={'doc': doc, 'range': within, 'dynamic': dynamic})
+
+
+@functools.cache
+def field_types(cls: type) -> dict[str, Any]:
+    """Return the type hint of each field of a settings class."""
+    return typing.get_type_hints(cls)
 
 
 @dataclasses.dataclass(frozen=True)
-class RobotSettings:
-    """What every node needs to know about the robot."""
-
-    model: str = setting("config/models/sagittal.yaml",
-                         "model file (URDF, feet, controlled joints, push chain), absolute or relative to the "
-                         "package share directory")
-    joints: tuple[str, ...] = setting(("ankle", "hip"), "controlled joints, in command order (each joint of the "
-                                                        "model once)")
-    foot_wrench_topics: tuple[str, ...] = setting(
-        (), "one geometry_msgs/WrenchStamped topic per foot, in the model file's contact order; empty: "
-            "/<contact name>/wrench")
-    control_period: float = setting(0.01, "control period T (s)")
+class Settings:
+    """Base of the settings classes: every field with a range must lie in it."""
 
     def __post_init__(self) -> None:
-        require(isinstance(self.model, str) and self.model.strip() != "", "model", self.model,
-                "must name a model file")
-        require(len(self.joints) > 0 and len(set(self.joints)) == len(self.joints), "joints", self.joints,
-                "must be a non-empty list of distinct joint names")
-        require(all(isinstance(t, str) and t.startswith("/") and len(t) > 1 for t in self.foot_wrench_topics)
-                and len(set(self.foot_wrench_topics)) == len(self.foot_wrench_topics), "foot_wrench_topics",
-                self.foot_wrench_topics, "must be distinct absolute topic names")
-        positive("control_period", self.control_period)
+        types = field_types(type(self))
+        for field in dataclasses.fields(self):
+            within = field.metadata.get('range')
+            if within is not None:
+                value, integer = getattr(self, field.name), types[field.name] is int
+                require(within.contains(value, integer), field.name, value,
+                        f"must be {'an integer' if integer else 'a finite number'} {within}")
+
+
+POSITIVE = Range(0.0, open_low=True)
+"""A finite number > 0."""
+NON_NEGATIVE = Range(0.0)
+"""A finite number >= 0."""
+
+
+@dataclasses.dataclass(frozen=True)
+class RobotSettings(Settings):
+    """What every node needs to know about the robot."""
+
+    model: str = setting(
+        'config/models/sagittal.yaml',
+        'model file (URDF, feet, controlled joints, push chain), absolute or relative to the '
+        'package share directory')
+    joints: tuple[str, ...] = setting(('ankle', 'hip'),
+                                      'controlled joints, in command order (each joint of the '
+                                      'model once)')
+    foot_wrench_topics: tuple[str, ...] = setting((
+    ), "one geometry_msgs/WrenchStamped topic per foot, in the model file's contact order; empty: "
+                                                  '/<contact name>/wrench')
+    control_period: float = setting(0.01, 'control period T (s)', POSITIVE)
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        require(isinstance(self.model, str) and self.model.strip() != '', 'model', self.model,
+                'must name a model file')
+        require(
+            len(self.joints) > 0 and len(set(self.joints)) == len(self.joints), 'joints',
+            self.joints, 'must be a non-empty list of distinct joint names')
+        require(
+            all(
+                isinstance(t, str) and t.startswith('/') and len(t) > 1
+                for t in self.foot_wrench_topics)
+            and len(set(self.foot_wrench_topics)) == len(self.foot_wrench_topics),
+            'foot_wrench_topics', self.foot_wrench_topics, 'must be distinct absolute topic names')
 
     def foot_topics(self, contacts: Sequence[str]) -> tuple[str, ...]:
-        """The wrench topic of each foot (``contacts``: the model's contact names, in order)."""
+        """
+        Return the wrench topic of each foot.
+
+        (``contacts``: the model's contact names, in order).
+        """
         if not self.foot_wrench_topics:
             return tuple(foot_wrench_topic(name) for name in contacts)
-        require(len(self.foot_wrench_topics) == len(contacts), "foot_wrench_topics", self.foot_wrench_topics,
-                f"must name one topic per foot of the model ({', '.join(contacts)})")
+        require(
+            len(self.foot_wrench_topics) == len(contacts), 'foot_wrench_topics',
+            self.foot_wrench_topics,
+            f"must name one topic per foot of the model ({', '.join(contacts)})")
         return self.foot_wrench_topics

@@ -1,46 +1,58 @@
-"""Plumbing shared by the balance_ros nodes: parameters into settings, data paths, QoS,
-diagnostics reported once per episode, and the standard ``main``.
+"""
+Plumbing shared by the balance_ros nodes.
+
+Parameters into settings, data paths, QoS, diagnostics reported once per episode, and the standard
+``main``.
 
 Every node's settings are a frozen dataclass from :mod:`balance_ros.core.settings`; each
-field becomes a declared ROS parameter with its default and its documentation, and the
-dataclass validates the values (a bad value stops the node with a message naming it).
+field becomes a declared ROS parameter with its default, type, range and documentation (read-only
+unless the field is dynamic), and the dataclass validates the values (a bad value stops the node
+with a message naming it; a bad run-time change is refused with it).
 """
 
 from __future__ import annotations
 
-import dataclasses
-import os
-import sys
-import time
-import typing
 from collections.abc import Callable, Iterable
+import dataclasses
+import math
+import os
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, TypeVar
-
-import rclpy
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
-from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+import sys
+import typing
+from typing import Any, Generic, TYPE_CHECKING, TypeVar
 
 from balance_ros.core.errors import BalanceError, ConfigError
-from balance_ros.core.settings import RobotSettings
+from balance_ros.core.io import interfaces
+from balance_ros.core.io.recording import LATCHED_QOS, SUITE_QOS
+from balance_ros.core.settings import field_types, Range, RobotSettings
+from balance_ros.nodes.signals import ShutdownOnSignal
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import (
+    FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult,
+)
+import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 
 if TYPE_CHECKING:
     from balance_ros.core.model.contact_robot import ContactRobot
 
-T = TypeVar("T")
+T = TypeVar('T')
 
 RELIABLE = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,
-    history=HistoryPolicy.KEEP_LAST, depth=100,
+    history=HistoryPolicy.KEEP_LAST, depth=SUITE_QOS.depth,
 )
-"""QoS of every balance_ros topic: reliable, so lockstep runs lose nothing."""
+"""QoS of every balance_ros topic (``core.io.recording.SUITE_QOS``): reliable, so lockstep runs
+lose nothing."""
 LATCHED = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL,
-    history=HistoryPolicy.KEEP_LAST, depth=1,
+    history=HistoryPolicy.KEEP_LAST, depth=LATCHED_QOS.depth,
 )
 """QoS for values a late subscriber still needs (the current gains and desired state)."""
 LATCHED_READER = QoSProfile(
@@ -53,41 +65,164 @@ schedule by stamp): it gets the current value when it joins, then every one, as 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 
 
-def _coerce(name: str, hint: Any, value: Any) -> Any:
-    """A parameter value as the settings field's type (ints accepted for floats, lists as tuples)."""
+PARAMETER_TYPES = {
+    bool: Parameter.Type.BOOL, int: Parameter.Type.INTEGER, float: Parameter.Type.DOUBLE, str:
+    Parameter.Type.STRING
+}
+"""The ROS parameter type of each settings field type (a tuple of them: ``ARRAY_TYPES``)."""
+ARRAY_TYPES = {bool: Parameter.Type.BOOL_ARRAY, int: Parameter.Type.INTEGER_ARRAY,
+               float: Parameter.Type.DOUBLE_ARRAY, str: Parameter.Type.STRING_ARRAY}
+INT64_MAX = 2**63 - 1
+"""The upper end of an integer parameter's range when its settings range has none."""
+
+
+def _element(hint: Any) -> tuple[Any, bool]:
+    """
+    Return a settings field's scalar type and whether the field is a tuple.
+
+    Of them (optional fields unwrapped).
+    """
     args = typing.get_args(hint)
     if type(None) in args:
-        if value is None:
-            return None
         hint = next(a for a in args if a is not type(None))
     if typing.get_origin(hint) is tuple:
-        if value is None:
-            return ()
+        return typing.get_args(hint)[0], True
+    return hint, False
+
+
+def _coerce(name: str, hint: Any, value: Any) -> Any:
+    """
+    Return a parameter value as the settings field's type.
+
+    (ints accepted for floats, lists as tuples).
+    """
+    scalar, array = _element(hint)
+    if array:
         if not isinstance(value, (list, tuple)):
             raise ConfigError(f"parameter '{name}' = {value!r}: must be a list")
-        return tuple(_coerce(name, typing.get_args(hint)[0], v) for v in value)
-    if hint is float and isinstance(value, (int, float)) and not isinstance(value, bool):
+        return tuple(_coerce(name, scalar, v) for v in value)
+    if scalar is float and isinstance(value, (int, float)) and not isinstance(value, bool):
         return float(value)
-    if hint in (int, bool, str) and type(value) is hint:
+    if scalar in (int, bool, str) and type(value) is scalar:
         return value
-    raise ConfigError(f"parameter '{name}' = {value!r}: must be a {getattr(hint, '__name__', hint)}")
+    raise ConfigError(
+        f"parameter '{name}' = {value!r}: must be a {getattr(scalar, '__name__', scalar)}")
 
 
-def read_settings(node: Node, cls: type[T]) -> T:
-    """Declare one parameter per settings field (default, doc) and build the settings.
+def _parameter_type(hint: Any) -> Parameter.Type:
+    scalar, array = _element(hint)
+    return (ARRAY_TYPES if array else PARAMETER_TYPES)[scalar]
 
-    Parameters are declared dynamically typed and converted to the field's type here, so a
-    wrong type (or an int for a float) gets a ConfigError naming the parameter.
+
+def _descriptor(field: dataclasses.Field, hint: Any) -> ParameterDescriptor:
     """
-    hints = typing.get_type_hints(cls)
+    Return a settings field's parameter descriptor.
+
+    type, description, range, read-only unless dynamic.
+    """
+    descriptor = ParameterDescriptor(type=_parameter_type(hint).value,
+                                     description=field.metadata['doc'],
+                                     read_only=not field.metadata['dynamic'])
+    within: Range | None = field.metadata['range']
+    if within is not None:
+        descriptor.additional_constraints = str(within)
+        if _element(hint)[0] is int:
+            high = INT64_MAX if math.isinf(within.high) else int(within.high)
+            descriptor.integer_range = [
+                IntegerRange(from_value=int(within.low), to_value=high, step=0)
+            ]
+        else:
+            descriptor.floating_point_range = [
+                FloatingPointRange(from_value=float(within.low), to_value=float(within.high),
+                                   step=0.0)
+            ]
+    return descriptor
+
+
+def read_settings(node: Node, cls: type[T], apply: Callable[[T], None] | None = None) -> T:
+    """
+    Declare one parameter per settings field and build the settings.
+
+    Each parameter is first declared dynamically typed, so that any value it is given reaches the
+    conversion to the field's type (an int for a float is accepted, as from a YAML ``damping: 5``;
+    another type is a ConfigError naming the parameter) and the settings' validation; it then gets
+    its descriptor: the field's type, range and documentation, read-only unless the field is
+    dynamic.  Dynamic fields need ``apply``: a run-time change of them (``ros2 param set``) is
+    validated by rebuilding the settings, refused with the reason if they refuse it, and else
+    handed to ``apply`` as the new settings.
+    """
+    hints = field_types(cls)
+    fields = dataclasses.fields(cls)
     values = {}
-    for field in dataclasses.fields(cls):
-        descriptor = ParameterDescriptor(description=field.metadata.get("doc", ""), dynamic_typing=True)
-        default = field.default if field.default is not dataclasses.MISSING else field.default_factory()
+    for field in fields:
+        default = (field.default if field.default is not dataclasses.MISSING
+                   else field.default_factory())
         initial = list(default) if isinstance(default, tuple) else default
-        value = node.declare_parameter(field.name, initial, descriptor).value
+        value = node.declare_parameter(field.name, initial,
+                                       ParameterDescriptor(dynamic_typing=True)).value
         values[field.name] = _coerce(field.name, hints[field.name], value)
-    return cls(**values)
+    settings = cls(**values)
+    for field in fields:
+        value, hint = values[field.name], hints[field.name]
+        typed = Parameter(field.name, _parameter_type(hint),
+                          list(value) if isinstance(value, tuple) else value)
+        node.set_descriptor(field.name, _descriptor(field, hint), typed.get_parameter_value())
+    dynamic = [field.name for field in fields if field.metadata['dynamic']]
+    if dynamic:
+        if apply is None:
+            raise TypeError(
+                f"{cls.__name__} has dynamic fields ({', '.join(dynamic)}): read_settings needs "
+                'apply'
+            )
+        _Reconfiguration(node, settings, apply)
+    return settings
+
+
+class _Reconfiguration(Generic[T]):
+    """
+    Run-time changes of a node's dynamic settings: the settings class validates, ``apply`` applies.
+
+    rclpy itself refuses read-only parameters, wrong types and values out of range; an int for a
+    float parameter is set as that float (``ros2 param set /torque_controller damping 5``).
+    """
+
+    def __init__(self, node: Node, settings: T, apply: Callable[[T], None]) -> None:
+        self._settings, self._apply = settings, apply
+        self._hints = field_types(type(settings))
+        node.add_pre_set_parameters_callback(self._floats)
+        node.add_on_set_parameters_callback(self._check)
+        node.add_post_set_parameters_callback(self._applied)
+
+    def _floats(self, parameters: list[Parameter]) -> list[Parameter]:
+        return [Parameter(p.name, Parameter.Type.DOUBLE, float(p.value))
+                if p.type_ is Parameter.Type.INTEGER and p.name in self._hints
+                and _parameter_type(self._hints[p.name]) is Parameter.Type.DOUBLE else p
+                for p in parameters]
+
+    def _updated(self, parameters: list[Parameter]) -> T:
+        """
+        Return the settings with the changes.
+
+        Of ``parameters`` (ConfigError if they refuse them).
+        """
+        changes = {
+            p.name: _coerce(p.name, self._hints[p.name], p.value)
+            for p in parameters if p.name in self._hints
+        }
+        return dataclasses.replace(self._settings, **changes) if changes else self._settings
+
+    def _check(self, parameters: list[Parameter]) -> SetParametersResult:
+        try:
+            self._updated(parameters)
+        except ConfigError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def _applied(self, parameters: list[Parameter]) -> None:
+        updated = self._updated(parameters)
+        if updated != self._settings:
+            self._settings = updated
+            self._apply(updated)
 
 
 def package_root() -> Path:
@@ -95,20 +230,45 @@ def package_root() -> Path:
     try:
         from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
 
-        return Path(get_package_share_directory("balance_ros"))
+        return Path(get_package_share_directory('balance_ros'))
     except (ImportError, LookupError, OSError, PackageNotFoundError):
         return Path(__file__).resolve().parents[2]
 
 
+DDS_PROFILE = 'config/dds/fastdds.xml'
+"""The Fast DDS profile every balance_ros process loads (a 50 ms writer heartbeat: the file says
+why)."""
+DDS_PROFILE_VARIABLES = ('FASTDDS_DEFAULT_PROFILES_FILE', 'FASTRTPS_DEFAULT_PROFILES_FILE')
+"""Fast DDS reads its XML profile from the first of these that is set."""
+
+
+def use_dds_profile() -> Path | None:
+    """
+    Point Fast DDS at the shipped profile (DDS_PROFILE) before rclpy creates a participant.
+
+    Unless the user named a profile of their own in DDS_PROFILE_VARIABLES; returns the file used
+    (None: the user's).
+    """
+    if any(os.environ.get(variable) for variable in DDS_PROFILE_VARIABLES):
+        return None
+    profile = resolve_path(DDS_PROFILE)
+    os.environ[DDS_PROFILE_VARIABLES[0]] = str(profile)
+    return profile
+
+
 def resolve_path(path: str) -> Path:
-    """An absolute path as is; a relative one against the package's data root."""
+    """Return an absolute path as is; a relative one against the package's data root."""
     candidate = Path(os.path.expanduser(path))
     return candidate if candidate.is_absolute() else package_root() / candidate
 
 
 def load_model(settings: RobotSettings) -> ContactRobot:
-    """The robot of the ``model`` parameter, with the ``joints`` and ``foot_wrench_topics``
-    parameters checked against it (ConfigError naming the parameter)."""
+    """
+    Return the robot of the ``model`` parameter.
+
+    With the ``joints`` and ``foot_wrench_topics`` parameters checked against it (ConfigError
+    naming the parameter).
+    """
     # Imported here: the model needs Pinocchio, which the recorder and the player never load.
     from balance_ros.core.model.contact_robot import load_robot
     from balance_ros.core.model.joints import JointOrder
@@ -120,8 +280,11 @@ def load_model(settings: RobotSettings) -> ContactRobot:
 
 
 class Diagnostics:
-    """Publishes a node's health on /diagnostics: each problem once when it starts and once
-    when it clears (an episode), plus a 1 Hz (wall-clock) summary of what is active.
+    """
+    Publishes a node's health on /diagnostics.
+
+    Each problem once when it starts and once when it clears (an episode), plus a 1 Hz (wall-clock)
+    summary of what is active.
 
     Every status carries a KeyValue ``event``: ``start``, ``end`` or ``summary``.
     """
@@ -129,32 +292,35 @@ class Diagnostics:
     def __init__(self, node: Node, name: str | None = None) -> None:
         self._node = node
         self._name = name or node.get_name()
-        self._publisher = node.create_publisher(DiagnosticArray, "/diagnostics", RELIABLE)
+        self._publisher = node.create_publisher(DiagnosticArray, '/diagnostics', RELIABLE)
         self._active: dict[str, tuple[int, str]] = {}
         self.episodes: dict[str, int] = {}
         node.create_timer(1.0, self._summary, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def problem(self, key: str, level: int, message: str, **values: Any) -> None:
-        """Report a problem (level OK: a notable state, such as a foot off the ground, logged at
-        info); repeated reports of an active problem are not republished."""
+        """
+        Report a problem; repeated reports of an active problem are not republished.
+
+        Level OK is a notable state, such as a foot off the ground, logged at info.
+        """
         if key in self._active:
             return
         self._active[key] = (level, message)
         self.episodes[key] = self.episodes.get(key, 0) + 1
         # rclpy refuses one call site logging at two severities: keep the calls apart
         if level >= ERROR:
-            self._node.get_logger().error(f"{key}: {message}")
+            self._node.get_logger().error(f'{key}: {message}')
         elif level >= WARN:
-            self._node.get_logger().warning(f"{key}: {message}")
+            self._node.get_logger().warning(f'{key}: {message}')
         else:
-            self._node.get_logger().info(f"{key}: {message}")
-        self._publish([(level, f"{key}: {message}", {"event": "start", **values})])
+            self._node.get_logger().info(f'{key}: {message}')
+        self._publish([(level, f'{key}: {message}', {'event': 'start', **values})])
 
-    def clear(self, key: str, message: str = "recovered", **values: Any) -> None:
+    def clear(self, key: str, message: str = 'recovered', **values: Any) -> None:
         """End a problem's episode (published once)."""
         if self._active.pop(key, None) is not None:
-            self._node.get_logger().info(f"{key}: {message}")
-            self._publish([(OK, f"{key}: {message}", {"event": "end", **values})])
+            self._node.get_logger().info(f'{key}: {message}')
+            self._publish([(OK, f'{key}: {message}', {'event': 'end', **values})])
 
     def is_active(self, key: str) -> bool:
         """Whether a problem is in an open episode."""
@@ -162,61 +328,143 @@ class Diagnostics:
 
     def _summary(self) -> None:
         if not self._active:
-            self._publish([(OK, "ok", {"event": "summary"})])
+            self._publish([(OK, 'ok', {'event': 'summary'})])
         else:
-            self._publish([(lvl, f"{key}: {msg}", {"event": "summary"}) for key, (lvl, msg) in self._active.items()])
+            self._publish([(lvl, f'{key}: {msg}', {'event': 'summary'})
+                           for key, (lvl, msg) in self._active.items()])
 
     def _publish(self, statuses: Iterable[tuple[int, str, dict[str, Any]]]) -> None:
         array = DiagnosticArray()
         array.header.stamp = self._node.get_clock().now().to_msg()
         for level, message, values in statuses:
             status = DiagnosticStatus(level=level, name=self._name, message=message,
-                                      hardware_id="balance_ros")
+                                      hardware_id='balance_ros')
             status.values = [KeyValue(key=str(k), value=str(v)) for k, v in values.items()]
             array.status.append(status)
         self._publisher.publish(array)
 
 
-SHUTDOWN_GRACE = 1.0
-"""Wall seconds a failed take waits for a shutdown in progress before it counts as an error."""
+EXECUTOR_VARIABLE = 'BALANCE_ROS_EXECUTOR'
+"""Environment variable choosing the executor of a node process: ``events`` (rclpy's
+EventsExecutor, the default: see benchmarks/loop.py) or ``single`` (SingleThreadedExecutor)."""
+EXECUTORS = ('events', 'single')
 
 
-def _shuts_down(seconds: float) -> bool:
-    """Whether the default context shuts down within ``seconds`` (polled)."""
-    deadline = time.monotonic() + seconds
-    while rclpy.ok():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.01)
-    return True
+SPIN_TIMEOUT = 0.1
+"""Wall seconds the executor waits for work before the process checks for a shutdown signal."""
 
 
-def run(make_node: Callable[[], Node], argv: list[str] | None = None) -> int:
-    """Standard node main: init, build, spin until SIGINT/SIGTERM (rclpy's handlers), clean shutdown.
+def make_executor(kind: str | None = None) -> Executor:
+    """Return the executor named by ``kind`` (default: the EXECUTOR_VARIABLE, else ``events``)."""
+    kind = kind or os.environ.get(EXECUTOR_VARIABLE, EXECUTORS[0])
+    if kind == 'events':
+        return EventsExecutor()
+    if kind == 'single':
+        return SingleThreadedExecutor()
+    raise ConfigError(f"{EXECUTOR_VARIABLE}={kind!r}: must be one of {', '.join(EXECUTORS)}")
 
-    A BalanceError while building the node (bad parameter, bad file) is printed and exits 2.
+
+def run_nodes(make_nodes: Iterable[Callable[[], Node]], argv: list[str] | None = None,
+              executor: str | None = None) -> int:
     """
-    rclpy.init(args=argv if argv is not None else sys.argv)  # installs SIGINT and SIGTERM handlers
-    node = None
+    Host nodes in this process.
+
+    On one executor until SIGINT/SIGTERM (any number of them, at any time:
+    :class:`ShutdownOnSignal`) or a node shuts the context down; then close (``node.close()`` if it
+    has one) and destroy every node, in reverse order, and return 0.
+
+    A BalanceError while building a node (bad parameter, bad file) is printed and returns 2;
+    a signal arriving while the nodes are built ends the start quietly.
+    """
+    signals = ShutdownOnSignal.install()
+    use_dds_profile()
+    rclpy.init(args=argv if argv is not None else sys.argv,
+               signal_handler_options=SignalHandlerOptions.NO)
+    nodes: list[Node] = []
     try:
-        node = make_node()
-        rclpy.spin(node)
+        spinner = make_executor(executor)
+        for make_node in make_nodes:
+            if signals.requested.is_set():
+                break  # signalled during the start: build no more
+            nodes.append(make_node())
+            spinner.add_node(nodes[-1])
+        context = rclpy.get_default_context()
+        clock = _ClockGuard(nodes[0]) if nodes else None
+        while context.ok() and not signals.requested.is_set():
+            try:
+                spinner.spin_once(timeout_sec=SPIN_TIMEOUT)
+            except (ValueError, OverflowError) as exc:
+                if clock is None or not _from_time_source(exc):
+                    raise
+                clock.rejected(exc)
+            if clock is not None:
+                clock.check()
     except BalanceError as exc:
-        print(f"{sys.argv[0]}: {exc}", file=sys.stderr)
+        print(f'{sys.argv[0]}: {exc}', file=sys.stderr)
         return 2
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except ExternalShutdownException:
+        # a node ended the process (rclpy.try_shutdown: a player done, a simulator's duration)
         pass
     except RuntimeError:
-        # rclpy can fail to take a message whose context a SIGINT/SIGTERM is shutting down (the
-        # signal's handler may not have finished when the take fails): that is the end of a clean
-        # shutdown, anything else is a real error
-        if not _shuts_down(SHUTDOWN_GRACE):
+        # rclpy fails to create or take from entities of a context a signal is shutting down
+        if not signals.received:
             raise
     finally:
-        if node is not None:
-            close = getattr(node, "close", None)
+        for node in reversed(nodes):
+            close = getattr(node, 'close', None)
             if close is not None:
                 close()
             node.destroy_node()
         rclpy.try_shutdown()
+        signals.ignore_further()
     return 0
+
+
+class _ClockGuard:
+    """
+    A guard against a /clock that is no time.
+
+    Such a clock (a negative or out-of-range stamp) makes rclpy's own sim-time subscription
+    raise before any node sees it; the process goes on, the clock keeps its last time, and the
+    episode ("clock rejected", status ``<node>/clock``) lasts until sim time moves on.
+    """
+
+    def __init__(self, node: Node) -> None:
+        self._node = node
+        self._diagnostics: Diagnostics | None = None
+        self._since: int | None = None
+
+    def rejected(self, exc: BaseException) -> None:
+        """Report the refused /clock."""
+        if self._diagnostics is None:
+            self._diagnostics = Diagnostics(self._node, f'{self._node.get_name()}/clock')
+        self._since = self._node.get_clock().now().nanoseconds
+        self._diagnostics.problem(
+            'clock rejected', WARN, f'a {interfaces.CLOCK} message is no time ({exc}); '
+            'the clock stays at its last valid time')
+
+    def check(self) -> None:
+        """End the episode once the clock has moved on."""
+        if self._since is not None and self._node.get_clock().now().nanoseconds != self._since:
+            self._since = None
+            self._diagnostics.clear('clock rejected', 'the clock moves on')
+
+
+def _from_time_source(exc: BaseException) -> bool:
+    """
+    Whether an exception was raised.
+
+    By rclpy's sim-time subscription (TimeSource.clock_callback).
+    """
+    trace = exc.__traceback__
+    while trace is not None:
+        code = trace.tb_frame.f_code
+        if code.co_name == 'clock_callback' and code.co_filename.endswith('time_source.py'):
+            return True
+        trace = trace.tb_next
+    return False
+
+
+def run(make_node: Callable[[], Node], argv: list[str] | None = None) -> int:
+    """Return standard node main: :func:`run_nodes` of one node."""
+    return run_nodes([make_node], argv)

@@ -1,4 +1,5 @@
-"""The main job (`make demo`): the whole node suite over DDS on a recorded push scenario.
+"""
+The main job (`make demo`): the whole node suite over DDS on a recorded push scenario.
 
 Starts every node as its own process on a private ROS domain with localhost discovery,
 records the run, replays a push bag in lockstep, stops everything cleanly, and prints a
@@ -13,45 +14,54 @@ suite on the upright LQR as its only table.  Exits non-zero if anything failed.
 from __future__ import annotations
 
 import argparse
+from collections.abc import Collection
+from dataclasses import dataclass, field, fields
 import os
+from pathlib import Path
 import signal
 import subprocess
 import sys
 import time
-from dataclasses import dataclass, field
-from pathlib import Path
 
+from balance_ros.core.control.lqr_tables import upright_lqr_tables
+from balance_ros.core.dynamics.profile import load_profile
+from balance_ros.core.errors import BalanceError, ConfigError
+from balance_ros.core.estimation.observer import EstimatorSettings, sensor_settings
+from balance_ros.core.io import interfaces
+from balance_ros.core.io.recording import scenario_header
+from balance_ros.core.io.run_analysis import read_run, RunRecord, RunSummary, summarize
+from balance_ros.core.model.contact_robot import ContactRobot, load_robot
+from balance_ros.core.model.push import PushKind
+from balance_ros.core.parameters import node_settings, table_path
+from balance_ros.nodes.common import EXECUTOR_VARIABLE
+from balance_ros.nodes.signals import STACK_SIGNAL
+from balance_ros.tools.domain import isolate
+from balance_ros.tools.make_bags import SCENARIO_FILES
 import numpy as np
 import yaml
 
-from balance_ros.core.control.lqr_tables import upright_lqr_tables
-from balance_ros.core.errors import BalanceError, ConfigError
-from balance_ros.core.io import interfaces
-from balance_ros.core.io.recording import scenario_header
-from balance_ros.core.io.run_analysis import RunRecord, RunSummary, read_run, summarize
-from balance_ros.core.model.contact_robot import ContactRobot, load_robot
-from balance_ros.core.model.push import PushKind
-from balance_ros.core.parameters import table_path
-from balance_ros.tools.make_bags import SCENARIO_FILES
-
 REPO = Path(__file__).resolve().parents[2]
-SCHEDULING_NODES = ("push_estimator", "gain_scheduler")
-DEFAULT_MODEL = "sagittal"
-OPTIMIZE_COMMAND = "balance-optimize config/optimize_{model}.yaml"
+DEFAULT_MODEL = 'sagittal'
+OPTIMIZE_COMMAND = 'balance-optimize config/optimize_{model}.yaml'
+SETTLE_TIME = 0.5
+"""Wall seconds the nodes are left, once the simulator has stopped, before the rest are stopped:
+ten of Fast DDS's 50 ms heartbeats (config/dds/fastdds.xml), after which a lost sample is
+repaired."""
 
 
 def model_file(model: str) -> Path:
-    """A model's model file."""
-    return REPO / "config" / "models" / f"{model}.yaml"
+    """Return a model's model file."""
+    return REPO / 'config' / 'models' / f'{model}.yaml'
 
 
 def demo_bag(model: str) -> Path:
-    """The bag of the demo scenario of a model's scenario file."""
+    """Return the bag of the demo scenario of a model's scenario file."""
     for path in sorted(REPO.glob(SCENARIO_FILES)):
         model_path, demo = scenario_header(path)
         if model_path == model_file(model).resolve() and demo:
-            return REPO / "bags" / demo
-    raise ConfigError(f"no scenario file {SCENARIO_FILES} of model {model!r} names a demo scenario")
+            return REPO / 'bags' / demo
+    raise ConfigError(
+        f'no scenario file {SCENARIO_FILES} of model {model!r} names a demo scenario')
 
 
 def lqr_tables(robot: ContactRobot, directory: Path) -> dict[PushKind, Path]:
@@ -59,19 +69,24 @@ def lqr_tables(robot: ContactRobot, directory: Path) -> dict[PushKind, Path]:
     directory.mkdir(parents=True, exist_ok=True)
     paths = {}
     for kind, table in upright_lqr_tables(robot).items():
-        paths[kind] = directory / f"{robot.name}_{kind.value}_upright_lqr.json"
+        paths[kind] = directory / f'{robot.name}_{kind.value}_upright_lqr.json'
         table.save(paths[kind])
     return paths
 
 
 def shipped_tables(robot: ContactRobot) -> dict[PushKind, Path]:
-    """A model's optimised tables; ConfigError naming a missing one and the command that makes it."""
+    """
+    Return a model's optimised tables.
+
+    ConfigError naming a missing one and the command that makes it.
+    """
     paths = {kind: REPO / table_path(robot.name, kind) for kind in PushKind}
     for path in paths.values():
         if not path.is_file():
-            raise ConfigError(f"gain table {path.relative_to(REPO)} is missing: make it with "
-                              f"`{OPTIMIZE_COMMAND.format(model=robot.name)}`, or run the demo with --lqr "
-                              "(the upright LQR as the only table)")
+            raise ConfigError(
+                f'gain table {path.relative_to(REPO)} is missing: make it with '
+                f'`{OPTIMIZE_COMMAND.format(model=robot.name)}`, or run the demo with --lqr '
+                '(the upright LQR as the only table)')
     return paths
 
 
@@ -85,22 +100,30 @@ class Suite:
     common: dict[str, object] = field(default_factory=dict)
     processes: dict[str, subprocess.Popen] = field(default_factory=dict)
 
-    def start(self, name: str, **overrides: object) -> subprocess.Popen:
-        """Start ``balance_ros.nodes.<name>`` with the model's parameter file plus the run's common
-        and per-node overrides.
+    def start(self, name: str, hosted: dict[str, dict[str, object]] | None = None,
+              **overrides: object) -> subprocess.Popen:
+        """
+        Start the node executable ``name`` (as its console script would).
+
+        With the model's parameter file plus the run's common and per-node overrides; ``hosted``
+        makes it the one-process ``suite`` of those nodes, each with its own overrides.
 
         Overrides go in a second parameter file under the node's own name: node-specific
         entries of the first file would otherwise win over ``-p`` (which applies to all nodes).
         """
-        args = [sys.executable, "-m", f"balance_ros.nodes.{name}", "--ros-args",
-                "--params-file", str(self.params_file)]
-        overrides = {**self.common, **overrides}
-        if overrides:
-            path = self.log_dir / f"{name}.params.yaml"
-            path.write_text(yaml.safe_dump({name: {"ros__parameters": overrides}}))
-            args += ["--params-file", str(path)]
-        log = open(self.log_dir / f"{name}.log", "w")
-        process = subprocess.Popen(args, env=self.env, stdout=log, stderr=subprocess.STDOUT, cwd=REPO)
+        nodes = hosted if hosted is not None else {name: overrides}
+        args = [sys.executable, '-m', 'balance_ros.nodes', name,
+                *(['--nodes', *nodes] if hosted is not None else []),
+                '--ros-args', '--params-file', str(self.params_file)]
+        sections = {node: {'ros__parameters': {**self.common, **extra}}
+                    for node, extra in nodes.items() if {**self.common, **extra}}
+        if sections:
+            path = self.log_dir / f'{name}.params.yaml'
+            path.write_text(yaml.safe_dump(sections))
+            args += ['--params-file', str(path)]
+        log = open(self.log_dir / f'{name}.log', 'w')
+        process = subprocess.Popen(args, env=self.env, stdout=log, stderr=subprocess.STDOUT,
+                                   cwd=REPO)
         self.processes[name] = process
         return process
 
@@ -108,25 +131,51 @@ class Suite:
         """Nodes that exited on their own with a non-zero status."""
         return [n for n, p in self.processes.items() if p.poll() not in (None, 0)]
 
-    def stop(self, timeout: float = 15.0) -> dict[str, int]:
-        """SIGINT every node (reverse start order), then SIGKILL stragglers; exit codes."""
-        for process in reversed(list(self.processes.values())):
-            if process.poll() is None:
-                process.send_signal(signal.SIGINT)
-        codes = {}
-        deadline = time.monotonic() + timeout
+    def cpu_seconds(self) -> dict[str, float]:
+        """
+        CPU seconds (user + system) each running process has used so far.
+
+        (Linux /proc; empty elsewhere).
+        """
+        ticks = os.sysconf('SC_CLK_TCK') if hasattr(os, 'sysconf') else 100
+        used = {}
         for name, process in self.processes.items():
             try:
-                codes[name] = process.wait(max(0.1, deadline - time.monotonic()))
+                fields = Path(f'/proc/{process.pid}/stat').read_text().rpartition(')')[2].split()
+            except OSError:
+                continue
+            used[name] = (int(fields[11]) + int(fields[12])) / ticks
+        return used
+
+    def stop(self, timeout: float = 30.0) -> dict[str, int]:
+        """
+        Stop the nodes in reverse start order, each once the one before has exited.
+
+        SIGINT, then SIGKILL if it has not exited within ``timeout`` s; returns the exit codes.
+        Once the simulator (the loop's source) has stopped, the rest are left SETTLE_TIME to take
+        what is in flight, so the recorder, stopped last, gets every message while its writers
+        are alive to repair a lost one.  A straggler is first asked for its threads' stacks
+        (``signals.STACK_SIGNAL``), which go to its log.
+        """
+        codes = {}
+        for name, process in reversed(list(self.processes.items())):
+            if process.poll() is not None:
+                codes[name] = process.returncode
+                continue
+            process.send_signal(signal.SIGINT)
+            try:
+                codes[name] = process.wait(timeout)
             except subprocess.TimeoutExpired:
+                process.send_signal(STACK_SIGNAL)
+                time.sleep(1.0)
+                print(f'node {name} did not stop within {timeout:.0f} s of SIGINT: killed '
+                      f'(the stacks of its threads are in {self.log_dir / name}.log)',
+                      file=sys.stderr)
                 process.kill()
                 codes[name] = process.wait()
+            if name == 'simulator':
+                time.sleep(SETTLE_TIME)
         return codes
-
-
-def _private_domain() -> str:
-    """A ROS domain of this process's own (1..101, valid with localhost discovery)."""
-    return str(1 + os.getpid() % 101)
 
 
 def wait_for_subscribers(expected: dict[str, int], timeout: float, suite: Suite) -> None:
@@ -134,7 +183,7 @@ def wait_for_subscribers(expected: dict[str, int], timeout: float, suite: Suite)
     import rclpy
 
     rclpy.init()
-    node = rclpy.create_node("balance_demo_probe")
+    node = rclpy.create_node('balance_demo_probe')
     try:
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline and not suite.failed():
@@ -142,102 +191,169 @@ def wait_for_subscribers(expected: dict[str, int], timeout: float, suite: Suite)
                 return
             rclpy.spin_once(node, timeout_sec=0.1)
         counts = {t: node.count_subscribers(t) for t in expected}
-        raise BalanceError(f"nodes did not come up within {timeout:.0f} s (subscribers: {counts}, "
-                           f"failed: {suite.failed()})")
+        raise BalanceError(f'nodes did not come up within {timeout:.0f} s (subscribers: {counts}, '
+                           f'failed: {suite.failed()})')
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
 
 
-def run_scenario(
-    bag: Path, output: Path, tail: float, timeout: float,
-    common: dict[str, object] | None = None, scheduled: bool = True, model: str = DEFAULT_MODEL,
-    tables: dict[PushKind, Path] | None = None, mode: str = "lockstep",
-) -> tuple[RunRecord, RunSummary, list[str]]:
-    """Run the suite of a model on a push bag; returns the recorded run, its summary and problems.
+def estimator_parameters(model: str, profile: Path | None) -> dict[str, object]:
+    """
+    Return the push estimator's parameters for the sensors.
 
-    ``mode`` is the simulator's and the controller's (``lockstep`` or ``realtime``);
-    ``common`` overrides parameters of every node (e.g. control_period); without
-    ``scheduled`` the estimator and scheduler are left out and the controller keeps its
-    startup gains (to time the controller alone); ``tables`` replace the parameter file's.
+    Of a robot profile file (those that ``observer.sensor_settings`` changes; none for the ideal
+    robot), as the offline chain sets it.
+    """
+    if profile is None:
+        return {}
+    robot = load_robot(model_file(model))
+    exact = node_settings(EstimatorSettings, 'push_estimator', robot, str(robot.spec.path))
+    noisy = sensor_settings(exact, load_profile(profile))
+    return {
+        f.name: getattr(noisy, f.name)
+        for f in fields(noisy) if getattr(noisy, f.name) != getattr(exact, f.name)
+    }
+
+
+def run_scenario(
+    bag: Path, output: Path, tail: float, timeout: float, common: dict[str, object] | None = None,
+    scheduled: bool = True, model: str = DEFAULT_MODEL, tables: dict[PushKind, Path] | None = None,
+    mode: str = 'lockstep', executor: str | None = None, container: Collection[str] = (),
+    cpu: dict[str, float] | None = None, profile: Path | None = None,
+) -> tuple[RunRecord, RunSummary, list[str]]:
+    """
+    Run the suite of a model on a push bag; returns the recorded run, its summary and problems.
+
+    ``mode`` is the simulator's and the controller's (``lockstep`` or ``realtime``); ``common``
+    overrides parameters of every node (e.g. control_period); without ``scheduled`` the estimator
+    and scheduler are left out and the controller keeps its startup gains (to time the controller
+    alone); ``tables`` replace the parameter file's; ``executor`` is every node's
+    (``BALANCE_ROS_EXECUTOR``); ``container`` names the nodes hosted in one ``suite`` process (the
+    player always runs alone); ``cpu``, if given, receives each process's CPU seconds at the end of
+    the scenario; ``profile`` is the simulator's robot profile file (none: the ideal robot), for
+    whose sensors the estimator is set (:func:`estimator_parameters`).
     """
     output.mkdir(parents=True, exist_ok=True)
-    os.environ.update(ROS_DOMAIN_ID=_private_domain(), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    isolate()
     env = dict(os.environ)
-    suite = Suite(env, output, REPO / "config" / f"{model}.yaml", dict(common or {}))
-    scheduler = {"impulse_table": str(tables[PushKind.IMPULSE]),
-                 "constant_table": str(tables[PushKind.CONSTANT])} if tables else {}
-    controller = {"startup_table": str(tables[PushKind.IMPULSE])} if tables else {}
-    controller["mode"] = mode
-    run_bag = output / "run_bag"
+    if executor is not None:
+        env[EXECUTOR_VARIABLE] = executor
+    suite = Suite(env, output, REPO / 'config' / f'{model}.yaml', dict(common or {}))
+    scheduler = {'impulse_table': str(tables[PushKind.IMPULSE]),
+                 'constant_table': str(tables[PushKind.CONSTANT])} if tables else {}
+    controller = {'startup_table': str(tables[PushKind.IMPULSE])} if tables else {}
+    controller['mode'] = mode
+    run_bag = output / 'run_bag'
     problems: list[str] = []
-    print(f"ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']} (localhost only); node logs in {output}/", file=sys.stderr)
+    print(f"ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']} (localhost only); node logs in {output}/",
+          file=sys.stderr)
+    # the recorder subscribes everything; estimator and controller take the joint states
+    expected = {interfaces.JOINT_STATES: 3 if scheduled else 2, interfaces.EFFORT_COMMANDS: 1}
+    if scheduled:
+        expected[interfaces.PUSH_ESTIMATE] = 2
+    overrides: dict[str, dict[str,
+                              object]] = {'recorder': {'output': str(run_bag), 'overwrite': True}}
+    if scheduled:
+        overrides |= {
+            'push_estimator': estimator_parameters(model, profile), 'gain_scheduler': scheduler
+        }
+    overrides |= {'torque_controller': controller,
+                  'simulator': {'mode': mode, 'min_subscribers': expected[interfaces.JOINT_STATES]}
+                  | ({'profile': str(profile)} if profile else {})}
     try:
-        suite.start("recorder", output=str(run_bag), overwrite=True)
-        overrides = {"gain_scheduler": scheduler, "torque_controller": controller}
-        for name in (*SCHEDULING_NODES, "torque_controller") if scheduled else ("torque_controller",):
-            suite.start(name, **overrides.get(name, {}))
-        # the recorder subscribes everything; estimator and controller take the joint states
-        expected = {interfaces.JOINT_STATES: 3 if scheduled else 2, interfaces.EFFORT_COMMANDS: 1}
-        if scheduled:
-            expected[interfaces.PUSH_ESTIMATE] = 2
-        wait_for_subscribers(expected, 60.0, suite)
-        suite.start("simulator", mode=mode, min_subscribers=expected[interfaces.JOINT_STATES])
-        player = suite.start("push_player", bag=str(bag), tail=float(tail), exit_when_done=True)
+        if container:
+            suite.start(
+                'suite',
+                hosted={name: extra
+                        for name, extra in overrides.items() if name in container})
+        for name, extra in overrides.items():
+            if name not in container:
+                if name == 'simulator':  # last, once the others listen
+                    wait_for_subscribers(expected, 60.0, suite)
+                suite.start(name, **extra)
+        # the simulator and the recorder must both hear the first request
+        player = suite.start('push_player', bag=str(bag), tail=float(tail), exit_when_done=True,
+                             min_subscribers=2)
         deadline = time.monotonic() + timeout
         while player.poll() is None and time.monotonic() < deadline and not suite.failed():
             time.sleep(0.2)
         if player.poll() is None and not suite.failed():
-            problems.append(f"the scenario did not finish within {timeout:.0f} s of wall time")
-        problems += [f"node {n} exited with status {suite.processes[n].returncode} (see {output}/{n}.log)"
-                     for n in suite.failed()]
+            problems.append(f'the scenario did not finish within {timeout:.0f} s of wall time')
+        problems += [
+            f'node {n} exited with status {suite.processes[n].returncode} (see {output}/{n}.log)'
+            for n in suite.failed()
+        ]
     finally:
+        if cpu is not None:
+            cpu.update(suite.cpu_seconds())
         codes = suite.stop()
-    problems += [f"node {n} stopped with status {c}" for n, c in codes.items()
-                 if c not in (0, -signal.SIGINT) and f"node {n} exited" not in " ".join(problems)]
+    problems += [f'node {n} stopped with status {c}' for n, c in codes.items()
+                 if c != 0 and f'node {n} exited' not in ' '.join(problems)]
     robot = load_robot(model_file(model))
     run = read_run(run_bag, robot.joint_names)
     summary = summarize(run, robot)
     if summary.fell:
-        problems.append(f"the robot fell: {summary.fall_reason}")
+        problems.append(f'the robot fell: {summary.fall_reason}')
     return run, summary, problems
 
 
-def print_summary(summary: RunSummary, robot: ContactRobot, tables: str, bag: Path, plot: Path) -> None:
+def print_summary(summary: RunSummary, robot: ContactRobot, tables: str, bag: Path,
+                  plot: Path) -> None:
     """Human-readable run summary."""
-    units = {j: ("m", "N") if linear else ("rad", "N·m") for j, linear in zip(robot.joint_names, robot.prismatic)}
-    print(f"\nmodel {robot.name} ({len(robot.joint_names)} joints, feet {', '.join(c.name for c in robot.contacts)}), "
-          f"tables: {tables}")
-    print(f"run: {summary.duration:.2f} s of sim time — "
+    units = {
+        j: ('m', 'N') if linear else ('rad', 'N·m')
+        for j, linear in zip(robot.joint_names, robot.prismatic)
+    }
+    print(
+        f'\nmodel {robot.name} ({len(robot.joint_names)} joints, feet '
+        f"{', '.join(c.name for c in robot.contacts)}), "
+        f'tables: {tables}')
+    print(f'run: {summary.duration:.2f} s of sim time — '
           f"{'FELL: ' + summary.fall_reason if summary.fell else 'recovered (stayed up)'}")
-    print("peak |position|: " + ", ".join(f"{j} {v:.3f} {units[j][0]}" for j, v in summary.peak_angles.items()))
-    print("peak |effort|:   " + ", ".join(f"{j} {v:.1f} {units[j][1]}" for j, v in summary.peak_torques.items()))
-    lifted = ", ".join(f"{lift.foot} {lift.start:.3f}-{lift.end:.3f} s" for lift in summary.lift_offs)
-    print(f"feet off the ground: {len(summary.lift_offs)} lift-off(s){': ' + lifted if lifted else ' (every foot down throughout)'}")
-    print("\npush estimates against the ground truth:")
-    print(f"  {'t (s)':>7} {'kind':>9} {'true':>9} {'estimate':>9} {'error':>7} {'h true':>7} {'h est':>7} {'delay':>8}")
+    print('peak |position|: ' + ', '.join(f'{j} {v:.3f} {units[j][0]}'
+                                          for j, v in summary.peak_angles.items()))
+    print('peak |effort|:   ' + ', '.join(f'{j} {v:.1f} {units[j][1]}'
+                                          for j, v in summary.peak_torques.items()))
+    lifted = ', '.join(f'{lift.foot} {lift.start:.3f}-{lift.end:.3f} s'
+                       for lift in summary.lift_offs)
+    print(
+        f'feet off the ground: {len(summary.lift_offs)} '
+        f"lift-off(s){': ' + lifted if lifted else ' (every foot down throughout)'}"
+    )
+    print('\npush estimates against the ground truth:')
+    print(
+        f"  {'t (s)':>7} {'kind':>9} {'true':>9} {'estimate':>9} {'error':>7} {'h true':>7} "
+        f"{'h est':>7} {'delay':>8}"
+    )
     for e in summary.episodes:
-        unit = "N·s" if e.impulsive else "N"
-        print(f"  {e.start:7.2f} {'impulse' if e.impulsive else 'constant':>9} {e.true_size:7.2f}{unit:>2}"
-              f" {e.estimated_size:7.2f}{unit:>2} {100 * e.size_error:6.1f}% {e.true_height:7.3f}"
-              f" {e.estimated_height:7.3f} {1000 * e.detection_delay:6.1f}ms")
+        unit = 'N·s' if e.impulsive else 'N'
+        print(
+            f"  {e.start:7.2f} {'impulse' if e.impulsive else 'constant':>9} "
+            f'{e.true_size:7.2f}{unit:>2} {e.estimated_size:7.2f}{unit:>2} '
+            f'{100 * e.size_error:6.1f}% {e.true_height:7.3f} {e.estimated_height:7.3f} '
+            f'{1000 * e.detection_delay:6.1f}ms')
     if summary.loop:
-        print("\ncontrol loop (from the simulator): " + ", ".join(f"{k} {v:.3g}" for k, v in summary.loop.items()))
-    print(f"\nrun bag: {bag}\nplot:    {plot}")
+        print('\ncontrol loop (from the simulator): ' +
+              ', '.join(f'{k} {v:.3g}' for k, v in summary.loop.items()))
+    print(f'\nrun bag: {bag}\nplot:    {plot}')
 
 
 def plot_run(run: RunRecord, robot: ContactRobot, path: Path) -> None:
-    """The push chain's joints (one panel each), every effort, and the estimated vs true push
-    along the axis of the largest true push."""
+    """
+    Plot the push chain's joints (one panel each) and every effort.
+
+    And the estimated vs true push along the axis of the largest true push.
+    """
     import matplotlib
 
-    matplotlib.use("Agg")
+    matplotlib.use('Agg')
     import matplotlib.pyplot as plt
 
     chain = robot.push_chain_joints()
     linear = dict(zip(robot.joint_names, robot.prismatic))
     groups = [(unit, [j for j in run.joints if linear[j] == is_linear])
-              for unit, is_linear in (("torque (N·m)", False), ("force (N)", True))]
+              for unit, is_linear in (('torque (N·m)', False), ('force (N)', True))]
     groups = [(unit, joints) for unit, joints in groups if joints]
     rows = len(chain) + len(groups) + 1
     fig, axes = plt.subplots(rows, 1, figsize=(10, 2.2 * rows), sharex=True)
@@ -248,21 +364,23 @@ def plot_run(run: RunRecord, robot: ContactRobot, path: Path) -> None:
         for joint in joints:
             ax.plot(run.state_time, run.efforts[:, run.joints.index(joint)], label=joint)
         ax.set_ylabel(unit)
-        ax.legend(loc="upper right", ncol=2, fontsize="small")
+        ax.legend(loc='upper right', ncol=2, fontsize='small')
     strongest = run.push_force[np.argmax(run.push_size)] if run.push_size.size else np.zeros(3)
-    axis = strongest / np.linalg.norm(strongest) if np.any(strongest) else np.array([1.0, 0.0, 0.0])
-    name = "x" if abs(axis[0]) >= abs(axis[1]) else "y"
-    axes[-1].plot(run.push_time, run.push_force @ axis, "k", label=f"true push force ({name})")
+    axis = strongest / np.linalg.norm(strongest) if np.any(strongest) else np.array(
+        [1.0, 0.0, 0.0])
+    name = 'x' if abs(axis[0]) >= abs(axis[1]) else 'y'
+    axes[-1].plot(run.push_time, run.push_force @ axis, 'k', label=f'true push force ({name})')
     if run.estimate.size:
-        axes[-1].plot(run.estimate_time, run.estimated_force() @ axis, "r--", label=f"estimated push force ({name})")
+        axes[-1].plot(run.estimate_time,
+                      run.estimated_force() @ axis, 'r--', label=f'estimated push force ({name})')
     peak = max(float(np.max(run.push_size, initial=0.0)), 10.0)
     axes[-1].set_ylim(-1.5 * peak, 1.5 * peak)  # estimates after a fall are off the chart
-    axes[-1].set_ylabel("push force (N)")
-    axes[-1].set_xlabel("sim time (s)")
-    axes[-1].legend(loc="upper right")
+    axes[-1].set_ylabel('push force (N)')
+    axes[-1].set_xlabel('sim time (s)')
+    axes[-1].legend(loc='upper right')
     for ax in axes:
         ax.grid(True, alpha=0.3)
-    axes[0].set_title(f"balance_ros run ({robot.name}): push chain joints, efforts and the push")
+    axes[0].set_title(f'balance_ros run ({robot.name}): push chain joints, efforts and the push')
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -270,39 +388,48 @@ def plot_run(run: RunRecord, robot: ContactRobot, path: Path) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """Command-line entry point."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--model", default=DEFAULT_MODEL,
-                        help="model: config/models/<model>.yaml with its parameter file config/<model>.yaml "
-                             "(default %(default)s; also: lateral)")
-    parser.add_argument("--bag", type=Path, help="push bag to replay (default: the model's demo scenario, "
-                        "bags/mixed_sequence for the sagittal model, bags/lateral_mixed_sequence for the lateral)")
-    parser.add_argument("--lqr", action="store_true", help="run on the upright LQR as the only table (written to "
-                        "the output directory) instead of the model's optimised gain_tables/<model>_*.json")
-    parser.add_argument("--output", type=Path, help="where the run bag, logs and plot go (default: out/demo, "
-                        "out/demo_<model> for another model)")
-    parser.add_argument("--tail", type=float, default=3.0, help="sim seconds to keep running after the last push")
-    parser.add_argument("--timeout", type=float, default=900.0, help="wall seconds before giving up")
+    parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
+    parser.add_argument(
+        '--model', default=DEFAULT_MODEL,
+        help='model: config/models/<model>.yaml with its parameter file config/<model>.yaml '
+        '(default %(default)s; also: lateral)')
+    parser.add_argument(
+        '--bag', type=Path, help="push bag to replay (default: the model's demo scenario, "
+        'bags/mixed_sequence for the sagittal model, bags/lateral_mixed_sequence for the lateral)')
+    parser.add_argument(
+        '--lqr', action='store_true', help='run on the upright LQR as the only table (written to '
+        "the output directory) instead of the model's optimised gain_tables/<model>_*.json")
+    parser.add_argument(
+        '--output', type=Path, help='where the run bag, logs and plot go (default: out/demo, '
+        'out/demo_<model> for another model)')
+    parser.add_argument('--tail', type=float, default=3.0,
+                        help='sim seconds to keep running after the last push')
+    parser.add_argument('--timeout', type=float, default=900.0,
+                        help='wall seconds before giving up')
     args = parser.parse_args(argv)
-    output = args.output or REPO / "out" / ("demo" if args.model == DEFAULT_MODEL else f"demo_{args.model}")
+    output = args.output or REPO / 'out' / ('demo' if args.model == DEFAULT_MODEL else
+                                            f'demo_{args.model}')
     try:
         robot = load_robot(model_file(args.model))
         bag = args.bag or demo_bag(args.model)
         if args.lqr:
-            tables, label = lqr_tables(robot, output / "tables"), "upright LQR only (--lqr), not optimised"
+            tables, label = lqr_tables(robot, output /
+                                       'tables'), 'upright LQR only (--lqr), not optimised'
         else:
             tables = shipped_tables(robot)
-            label = ", ".join(str(p.relative_to(REPO)) for p in tables.values())
-        run, summary, problems = run_scenario(bag, output, args.tail, args.timeout, model=args.model, tables=tables)
-        plot = output / "run.png"
+            label = ', '.join(str(p.relative_to(REPO)) for p in tables.values())
+        run, summary, problems = run_scenario(bag, output, args.tail, args.timeout,
+                                              model=args.model, tables=tables)
+        plot = output / 'run.png'
         plot_run(run, robot, plot)
-        print_summary(summary, robot, label, output / "run_bag", plot)
+        print_summary(summary, robot, label, output / 'run_bag', plot)
     except BalanceError as exc:
-        print(f"demo: {exc}", file=sys.stderr)
+        print(f'demo: {exc}', file=sys.stderr)
         return 2
     for problem in problems:
-        print(f"demo: PROBLEM: {problem}", file=sys.stderr)
+        print(f'demo: PROBLEM: {problem}', file=sys.stderr)
     return 1 if problems else 0
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     sys.exit(main())

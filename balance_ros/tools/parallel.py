@@ -1,42 +1,43 @@
-"""Jobs on Dask distributed behind one progress bar, for the offline tools.
+"""
+Jobs on Dask distributed behind one progress bar, for the offline tools.
 
 Each job is ``function(*args, ticks)``; it reports progress by putting ``(advance, label)`` on
 ``ticks`` (``advance`` ticks of the bar, ``label`` its postfix or None).  Jobs run on a
 ``distributed.LocalCluster`` of ``workers`` processes with one thread each (workers are spawned:
 CasADi and Pinocchio objects are built inside them, never inherited), on an existing cluster
 (``scheduler``: ``tcp://HOST:PORT``; its scheduler and workers need balance_ros installed, the
-workers the same paths), or, with ``workers=0``, one after the other in this process.  On a cluster ticks go through a
-``distributed.Queue`` the bar drains as the futures complete.  Every job runs with one BLAS
-thread wherever it runs: OpenBLAS's results change in the last bits with its thread count, and
-this way a cluster's results are bit for bit the in-process ones.
+workers the same paths), or, with ``workers=0``, one after the other in this process.  On a cluster
+ticks go through a ``distributed.Queue`` the bar drains as the futures complete.  Every job runs
+with one BLAS thread wherever it runs: OpenBLAS's results change in the last bits with its thread
+count, and this way a cluster's results are bit for bit the in-process ones.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable, Hashable
 import contextlib
 import logging
 import re
 import sys
-import uuid
-from collections.abc import Callable, Hashable
 from typing import Any
+import uuid
 
+from balance_ros.core.errors import ConfigError
 from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
-from balance_ros.core.errors import ConfigError
-
-SCHEDULER_HELP = ("address of an existing Dask scheduler, tcp://HOST:PORT (default: a local cluster of "
-                  "--workers processes; --workers 0 runs in this process)")
+SCHEDULER_HELP = (
+    'address of an existing Dask scheduler, tcp://HOST:PORT (default: a local cluster of '
+    '--workers processes; --workers 0 runs in this process)')
 CONNECT_TIMEOUT = 10.0  # s to reach an existing scheduler
-_ADDRESS = re.compile(r"(tcp|tls)://(\[[0-9a-fA-F:]+\]|[A-Za-z0-9.-]+):(\d{1,5})")
+_ADDRESS = re.compile(r'(tcp|tls)://(\[[0-9a-fA-F:]+\]|[A-Za-z0-9.-]+):(\d{1,5})')
 
 
 def check_scheduler(address: str) -> str:
     """``address`` if it has the form ``tcp://HOST:PORT`` (or ``tls://``), else a ConfigError."""
     match = _ADDRESS.fullmatch(address)
     if match is None or not 0 < int(match.group(3)) < 65536:
-        raise ConfigError(f"--scheduler {address!r}: expected tcp://HOST:PORT")
+        raise ConfigError(f'--scheduler {address!r}: expected tcp://HOST:PORT')
     return address
 
 
@@ -65,7 +66,8 @@ class _BarTicks:
 
 
 class _QueueTicks:
-    """The ``ticks`` of cluster jobs: a put goes to the ``distributed.Queue`` of that name.
+    """
+    The ``ticks`` of cluster jobs: a put goes to the ``distributed.Queue`` of that name.
 
     Only the name travels with the job (a Queue object in a job's arguments is unpickled by the
     scheduler too, which deadlocks a scheduler running in the submitting process); the queue is
@@ -85,7 +87,11 @@ class _QueueTicks:
 
 
 def _client(stack: contextlib.ExitStack, workers: int, scheduler: str | None) -> Any:
-    """A Dask client of the existing ``scheduler``, or of a new local cluster (closed with ``stack``)."""
+    """
+    Return a Dask client of the existing ``scheduler``.
+
+    Or of a new local cluster (closed with ``stack``).
+    """
     from distributed import Client, LocalCluster
 
     if scheduler is None:
@@ -96,20 +102,22 @@ def _client(stack: contextlib.ExitStack, workers: int, scheduler: str | None) ->
     try:
         return stack.enter_context(Client(check_scheduler(scheduler), timeout=CONNECT_TIMEOUT))
     except (OSError, TimeoutError) as exc:
-        raise ConfigError(f"--scheduler {scheduler}: no Dask scheduler reachable there "
-                          f"within {CONNECT_TIMEOUT:g} s") from exc
+        raise ConfigError(f'--scheduler {scheduler}: no Dask scheduler reachable there '
+                          f'within {CONNECT_TIMEOUT:g} s') from exc
 
 
-def run_in_workers(function: Callable[..., Any], jobs: dict[Hashable, tuple[Any, ...]], workers: int,
-                   total: int, desc: str, unit: str, scheduler: str | None = None) -> dict[Hashable, Any]:
-    """``{key: function(*args, ticks)}`` over ``jobs`` (key -> args), in submission order.
+def run_in_workers(function: Callable[..., Any], jobs: dict[Hashable, tuple[Any, ...]],
+                   workers: int, total: int, desc: str, unit: str,
+                   scheduler: str | None = None) -> dict[Hashable, Any]:
+    """
+    ``{key: function(*args, ticks)}`` over ``jobs`` (key -> args), in submission order.
 
     ``workers``: local cluster size (0: in this process; ignored with ``scheduler``).
     ``total`` is the bar's expected number of ticks (it grows if jobs report more).  The first
     job that raises cancels the rest, and its exception propagates.
     """
     if workers < 0:
-        raise ConfigError(f"--workers must be at least 0, not {workers}")
+        raise ConfigError(f'--workers must be at least 0, not {workers}')
     with tqdm(total=total, unit=unit, desc=desc, file=sys.stderr) as bar:
         if workers == 0 and scheduler is None:
             ticks = _BarTicks(bar)
@@ -118,26 +126,29 @@ def run_in_workers(function: Callable[..., Any], jobs: dict[Hashable, tuple[Any,
             return _run_on_cluster(_client(stack, workers, scheduler), function, jobs, bar)
 
 
-def _run_on_cluster(client: Any, function: Callable[..., Any], jobs: dict[Hashable, tuple[Any, ...]],
-                    bar: tqdm) -> dict[Hashable, Any]:
+def _run_on_cluster(client: Any, function: Callable[..., Any],
+                    jobs: dict[Hashable, tuple[Any, ...]], bar: tqdm) -> dict[Hashable, Any]:
     from distributed import Queue, wait
 
     tag = uuid.uuid4().hex
-    ticks = Queue(f"ticks-{tag}", client=client)
+    ticks = Queue(f'ticks-{tag}', client=client)
     worker_ticks = _QueueTicks(ticks.name)
 
     def drain() -> None:
         for tick in ticks.get(batch=True):
             _advance(bar, *tick)
 
-    futures = {client.submit(_single_threaded, function, *args, worker_ticks, key=f"job-{i}-{tag}", pure=False): key
-               for i, (key, args) in enumerate(jobs.items())}
+    futures = {
+        client.submit(_single_threaded, function, *args, worker_ticks, key=f'job-{i}-{tag}',
+                      pure=False): key
+        for i, (key, args) in enumerate(jobs.items())
+    }
     results: dict[Hashable, Any] = {}
     pending = set(futures)
     try:
         while pending:
             with contextlib.suppress(TimeoutError):
-                wait(list(pending), timeout=0.2, return_when="FIRST_COMPLETED")
+                wait(list(pending), timeout=0.2, return_when='FIRST_COMPLETED')
             drain()
             for future in [f for f in pending if f.done()]:
                 pending.discard(future)

@@ -1,8 +1,12 @@
-"""balance-params: write the node parameter files (``config/<model>.yaml``, one per model file) from the settings.
+"""
+balance-params: write the node parameter files (``config/<model>.yaml``, one per model file).
+
+From the settings.
 
 For every model file in ``config/models/`` (``sagittal``, ``lateral``), every parameter of every
-node, with its value and its documentation as a comment, in the ``/**: ros__parameters:`` format
-that ``--params-file`` and launch files read: the settings' defaults, the values the model file
+node, with its value and its documentation as a comment (``[dynamic]`` for those its node applies
+at run time), in the ``/**: ros__parameters:`` format that ``--params-file`` and launch files read:
+the settings' defaults, the values the model file
 gives (``core.parameters.model_values``: joints, control period, foot wrench topics, physics step,
 tables, no-push height, recorded topics) and this simulation's values.  The files are generated so
 they cannot drift from the code; a test checks they are up to date.
@@ -12,24 +16,23 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import sys
 from pathlib import Path
+import sys
 from typing import Any
 
+from balance_ros.core.model.contact_robot import load_robot
+from balance_ros.core.parameters import COMMON, model_values, NODE_SETTINGS
+from balance_ros.core.settings import RobotSettings
 import yaml
 
-from balance_ros.core.model.contact_robot import load_robot
-from balance_ros.core.parameters import COMMON, NODE_SETTINGS, model_values
-from balance_ros.core.settings import RobotSettings
-
 REPO = Path(__file__).resolve().parents[2]
-MODELS_DIR = Path("config") / "models"
+MODELS_DIR = Path('config') / 'models'
 """The model files, relative to the package share directory; each gets ``config/<name>.yaml``."""
 
 SIMULATION_VALUES: dict[str, dict[str, Any]] = {
     # In lockstep the simulator waits for each command, so waiting for the schedule of the
     # same stamp costs no sim time; on hardware the 0.05 s default keeps commands timely.
-    "torque_controller": {"schedule_timeout": 0.5},
+    'torque_controller': {'schedule_timeout': 0.5},
 }
 """Values of these (simulation) parameter files that differ from the settings' defaults."""
 
@@ -38,12 +41,14 @@ HEADER = """\
 # from the settings classes in balance_ros/core and {model_file}; edit those, then regenerate.
 # Relative paths are relative to the package share directory (the repository when run
 # from a checkout), except the recorder's output, which is relative to the working directory.
+# [dynamic]: the node applies a change at run time (ros2 param set); the others are read-only.
 """
 
 
 def _yaml_value(value: Any) -> str:
     value = list(value) if isinstance(value, tuple) else value
-    return yaml.safe_dump(value, default_flow_style=True, width=1000).strip().removesuffix("...").strip()
+    return yaml.safe_dump(value, default_flow_style=True,
+                          width=1000).strip().removesuffix('...').strip()
 
 
 def _fields(cls: type, skip: set[str], values: dict[str, Any]) -> list[str]:
@@ -51,15 +56,17 @@ def _fields(cls: type, skip: set[str], values: dict[str, Any]) -> list[str]:
     for field in dataclasses.fields(cls):
         if field.name in skip:
             continue
-        default = field.default if field.default is not dataclasses.MISSING else field.default_factory()
-        doc = field.metadata.get("doc", "")
+        default = (field.default if field.default is not dataclasses.MISSING
+                   else field.default_factory())
+        doc = f"[dynamic] {field.metadata['doc']}" if field.metadata[
+            'dynamic'] else field.metadata['doc']
         value = values.get(field.name, default)
         if value != default:
-            doc = f"{doc} (default {_yaml_value(default)})"
+            doc = f'{doc} (default {_yaml_value(default)})'
         if value == ():  # ROS parameter files cannot type an empty list: leave it unset
-            lines.append(f"    # {field.name}: []  (unset) {doc}")
+            lines.append(f'    # {field.name}: []  (unset) {doc}')
         else:
-            lines.append(f"    {field.name}: {_yaml_value(value)}  # {doc}")
+            lines.append(f'    {field.name}: {_yaml_value(value)}  # {doc}')
     return lines
 
 
@@ -72,41 +79,44 @@ def file_values(model_file: Path) -> dict[str, dict[str, Any]]:
 
 
 def render(model_file: Path) -> str:
-    """The parameter file's text of a model file (``config/models/<name>.yaml``)."""
+    """Return the parameter file's text of a model file (``config/models/<name>.yaml``)."""
     values = file_values(model_file)
     common = {f.name for f in dataclasses.fields(RobotSettings)}
-    out = [HEADER.format(name=model_file.stem, model_file=model_file.as_posix()), "/**:", "  ros__parameters:",
-           "    use_sim_time: true  # every node follows the simulator's /clock"]
+    out = [
+        HEADER.format(name=model_file.stem, model_file=model_file.as_posix()), '/**:',
+        '  ros__parameters:', "    use_sim_time: true  # every node follows the simulator's /clock"
+    ]
     out += _fields(RobotSettings, set(), values[COMMON])
     for node, cls in NODE_SETTINGS.items():
-        out += ["", f"{node}:", "  ros__parameters:"]
+        out += ['', f'{node}:', '  ros__parameters:']
         body = _fields(cls, common, values[node])
-        out += body or ["    {}"]
-    return "\n".join(out) + "\n"
+        out += body or ['    {}']
+    return '\n'.join(out) + '\n'
 
 
 def parameter_file(model_file: Path) -> Path:
     """Where a model's parameter file goes: ``config/<model name>.yaml``."""
-    return Path("config") / f"{model_file.stem}.yaml"
+    return Path('config') / f'{model_file.stem}.yaml'
 
 
 def model_files() -> list[Path]:
     """Every shipped model file, relative to the repository."""
-    return sorted(path.relative_to(REPO) for path in (REPO / MODELS_DIR).glob("*.yaml"))
+    return sorted(path.relative_to(REPO) for path in (REPO / MODELS_DIR).glob('*.yaml'))
 
 
 def main(argv: list[str] | None = None) -> int:
     """Command-line entry point."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--output-dir", type=Path, default=REPO, help="where config/<model>.yaml go (default: the repository)")
+    parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
+    parser.add_argument('--output-dir', type=Path, default=REPO,
+                        help='where config/<model>.yaml go (default: the repository)')
     args = parser.parse_args(argv)
     for model_file in model_files():
         output = args.output_dir / parameter_file(model_file)
         output.parent.mkdir(parents=True, exist_ok=True)
         output.write_text(render(model_file))
-        print(f"wrote {output}")
+        print(f'wrote {output}')
     return 0
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     sys.exit(main())

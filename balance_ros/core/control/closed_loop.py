@@ -1,4 +1,10 @@
-"""The node suite's control chain without DDS: simulator → estimator → scheduler → controller.
+"""
+The node suite's control chain without DDS: simulator → estimator → scheduler → controller.
+
+The scheduling step is pluggable (:class:`SchedulePolicy`): the suite's :class:`GainScheduler`
+(:func:`run_closed_loop`), or, for benchmarks in the suite's own simulator
+(:func:`run_policy_loop`), :class:`FixedGains` (the upright LQR whatever the estimate) and
+:class:`Oracle` (the scheduler told the true push from its start instead of the estimate).
 
 Each control period, exactly as in lockstep (``core.control.safety``, mode ``lockstep``): the
 simulation publishes its sample; the controller's law u = clip(u_d − K(x − x_d)) with the
@@ -15,37 +21,50 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Protocol
 
-import numpy as np
-
-from balance_ros.core.control.law import control_torque, foot_bounds
-from balance_ros.core.estimation.observer import EstimatorSettings, PushEstimator
-from balance_ros.core.optimization.evaluation import SETTLE_DRIFT, SETTLE_VELOCITY, SETTLE_WINDOW
 from balance_ros.core.control.gain_table import GainTable
-from balance_ros.core.model.contact_robot import ContactRobot, Phase
-from balance_ros.core.model.push import direction_vector
-from balance_ros.core.parameters import node_settings
-from balance_ros.core.io.recording import PushRequest, load_push_schedule
-from balance_ros.core.control.scheduling import GainScheduler, SchedulerSettings
+from balance_ros.core.control.law import control_torque, foot_bounds
+from balance_ros.core.control.lqr_tables import upright_lqr
+from balance_ros.core.control.scheduling import GainScheduler, Schedule, SchedulerSettings
+from balance_ros.core.dynamics.profile import NOMINAL, RobotProfile
 from balance_ros.core.dynamics.simulation import Simulation, SimulatorSettings
+from balance_ros.core.estimation.observer import EstimatorSettings, PushEstimator, sensor_settings
+from balance_ros.core.io.interfaces import PushEstimate, PushWrench
+from balance_ros.core.io.recording import load_push_schedule, PushRequest
+from balance_ros.core.io.run_analysis import RunRecord
+from balance_ros.core.model.contact_robot import ContactRobot, Phase
+from balance_ros.core.model.push import direction_vector, Push, PushKind
+from balance_ros.core.optimization.evaluation import SETTLE_DRIFT, SETTLE_VELOCITY, SETTLE_WINDOW
+from balance_ros.core.parameters import node_settings
+import numpy as np
 
 
 @dataclass(frozen=True)
 class ClosedLoopRun:
-    """Per-period traces of an offline run (model joint order, ``n`` periods).
+    """
+    Per-period traces of an offline run (model joint order, ``n`` periods).
 
-    ``positions``, ``velocities``, ``torques`` (n × nu); ``push_force`` and ``estimated_force``
-    (n × 3, world) the true and the estimated push; ``phases`` the feet on the ground at each
-    period start; ``events`` the contact events (time, event); ``foot_ok`` whether every foot
-    stayed on the ground, in its friction cone, with its centre of pressure on its sole.
+    ``positions``, ``velocities``, ``torques`` (n × nu; positions and velocities as the joint
+    states read them, so with a robot profile's noise and quantisation); ``true_positions``,
+    ``true_velocities`` (n × nu) the joints as they are, which judge the run; ``push_force`` and
+    ``estimated_force`` (n × 3, world) the true and the estimated push, ``push_moment`` (n × 3) the
+    true push's moment about the sole origin; ``estimates`` (n × ``interfaces.ESTIMATE_FIELDS``)
+    the estimator's outputs; ``phases`` the feet on the ground at each period start; ``events`` the
+    contact events (time, event); ``foot_ok`` whether every foot stayed on the ground, in its
+    friction cone, with its centre of pressure on its sole.
     """
 
     time: np.ndarray
     positions: np.ndarray
     velocities: np.ndarray
+    true_positions: np.ndarray
+    true_velocities: np.ndarray
     torques: np.ndarray
     push_force: np.ndarray
     estimated_force: np.ndarray
+    push_moment: np.ndarray
+    estimates: np.ndarray
     phases: tuple[Phase, ...]
     events: tuple[tuple[float, str], ...]
     foot_ok: bool
@@ -53,65 +72,211 @@ class ClosedLoopRun:
 
     @property
     def recovered(self) -> bool:
-        """No fall, and at rest at the end (evaluation's settle test)."""
+        """
+        No fall, and at rest at the end.
+
+        (evaluation's settle test, on the true joint states: a sensor's noise does not make a robot
+        at rest move).
+        """
         if self.fall is not None:
             return False
         window = self.time >= self.time[-1] - SETTLE_WINDOW
-        drift = np.max(np.abs(self.positions[window] - self.positions[-1]))
-        return bool(np.max(np.abs(self.velocities[-1])) <= SETTLE_VELOCITY and drift <= SETTLE_DRIFT)
+        drift = np.max(np.abs(self.true_positions[window] - self.true_positions[-1]))
+        return bool(
+            np.max(np.abs(self.true_velocities[-1])) <= SETTLE_VELOCITY and drift <= SETTLE_DRIFT)
+
+    def record(self, joints: tuple[str, ...]) -> RunRecord:
+        """
+        Return the run as a recorded run.
+
+        Of the suite (``joints``: the model's joint order; the efforts are the commands), so that
+        ``run_analysis`` judges it (e.g. ``push_episodes``).
+        """
+        heights = np.array([
+            PushWrench.from_wrench(f, m).height for f, m in zip(self.push_force, self.push_moment)
+        ])
+        return RunRecord(joints, self.time, self.positions, self.velocities, self.torques,
+                         self.time, self.push_force, heights, self.time, self.estimates, ())
+
+
+class SchedulePolicy(Protocol):
+    """
+    The scheduling step of the chain.
+
+    The gains, desired state and efforts for the next period.
+    """
+
+    def rest(self) -> Schedule:
+        """Return the schedule of the first period, before any estimate."""
+
+    def schedule(self, estimate: PushEstimate) -> Schedule:
+        """Return the schedule for the period after this estimate's."""
+
+
+class FixedGains:
+    """One schedule whatever the estimate."""
+
+    def __init__(self, fixed: Schedule) -> None:
+        self.fixed = fixed
+
+    @classmethod
+    def upright_lqr(cls, robot: ContactRobot) -> FixedGains:
+        """
+        Return the upright LQR (:func:`lqr_tables.upright_lqr`).
+
+        x_d = 0 (upright), u_d the upright efforts.
+        """
+        gains, efforts, stable = upright_lqr(robot)
+        return cls(
+            Schedule(gains, np.zeros(robot.nx), efforts, PushKind.IMPULSE, 0.0,
+                     robot.head_height(), 0.0, (), stable, stable, 'fixed upright LQR'))
+
+    def rest(self) -> Schedule:
+        return self.fixed
+
+    def schedule(self, estimate: PushEstimate) -> Schedule:
+        return self.fixed
+
+
+class Oracle:
+    """
+    A gain scheduler told the true push instead of the estimate.
+
+    The table lookup for ``push`` (its ``start`` in s of sim time) from the period it starts, the
+    no-push schedule before.
+    """
+
+    def __init__(self, scheduler: GainScheduler, push: Push) -> None:
+        self.scheduler = scheduler
+        self.push = push
+        self.lead = scheduler.model.spec.control_period
+        """A schedule applies one period after its estimate's stamp."""
+
+    def rest(self) -> Schedule:
+        return self.scheduler.rest()
+
+    def schedule(self, estimate: PushEstimate) -> Schedule:
+        return self.scheduler.schedule(true_estimate(self.push, estimate.stamp + self.lead))
+
+
+def true_estimate(push: Push, time: float) -> PushEstimate:
+    """
+    Return what a perfect estimator would say about ``push`` at ``time`` (s).
+
+    No push before it starts; its kind, size, height and direction from then, with its force while
+    it acts (0 once an impulse has ended) and the impulse delivered so far.
+    """
+    elapsed = time - push.start
+    if elapsed < -1e-9:
+        return PushEstimate(time, None, 0.0, push.height, push.direction, 0.0, 0.0, 0.0)
+    acting = elapsed < push.length - 1e-9
+    return PushEstimate(time, push.kind, push.size, push.height, push.direction,
+                        push.force if acting else 0.0,
+                        push.force * min(max(elapsed, 0.0), push.length), max(elapsed, 0.0))
+
+
+def suite_scheduler(robot: ContactRobot, impulse_table: GainTable, constant_table: GainTable,
+                    settings: SchedulerSettings | None = None) -> GainScheduler:
+    """
+    Return the suite's gain scheduler on these tables.
+
+    With the model's settings unless ``settings``.
+    """
+    return GainScheduler(
+        robot, settings
+        or node_settings(SchedulerSettings, 'gain_scheduler', robot, str(robot.spec.path)),
+        impulse_table, constant_table)
 
 
 def run_closed_loop(
     robot: ContactRobot, impulse_table: GainTable, constant_table: GainTable,
     requests: tuple[PushRequest, ...], duration: float, cop_margin: float = 0.95,
     estimator: EstimatorSettings | None = None, scheduler: SchedulerSettings | None = None,
+    profile: RobotProfile = NOMINAL,
 ) -> ClosedLoopRun:
-    """Run the chain for ``duration`` seconds with push requests (stamps in ns of sim time).
+    """
+    Run the chain for ``duration`` seconds with push requests (stamps in ns of sim time).
 
     Every node's settings are the model's (:func:`parameters.node_settings`, as the generated
-    parameter files give them); ``estimator`` and ``scheduler`` replace those two.
+    parameter files give them), the estimator's set for the profile's sensors
+    (:func:`observer.sensor_settings`, as ``tools.demo.run_scenario`` sets the node); ``estimator``
+    and ``scheduler`` replace those two.  The simulated robot is ``profile``'s (the simulator
+    node's ``profile`` parameter); the traces are what its sensors read.
+    """
+    return run_policy_loop(robot, suite_scheduler(robot, impulse_table, constant_table, scheduler),
+                           requests, duration, cop_margin, estimator, profile)
+
+
+def run_policy_loop(robot: ContactRobot, policy: SchedulePolicy, requests: tuple[PushRequest, ...],
+                    duration: float, cop_margin: float = 0.95,
+                    estimator: EstimatorSettings | None = None, profile: RobotProfile = NOMINAL,
+                    ) -> ClosedLoopRun:
+    """
+    :func:`run_closed_loop` with ``policy``.
+
+    As the scheduling step (the estimator still runs and its estimates are the policy's input and
+    the run's ``estimated_force``).
     """
     model_file = str(robot.spec.path)
-    sim = Simulation(robot, node_settings(SimulatorSettings, "simulator", robot, model_file))
-    push_estimator = PushEstimator(robot, estimator or node_settings(
-        EstimatorSettings, "push_estimator", robot, model_file))
-    gain_scheduler = GainScheduler(robot, scheduler or node_settings(
-        SchedulerSettings, "gain_scheduler", robot, model_file), impulse_table, constant_table)
+    sim = Simulation(robot, node_settings(SimulatorSettings, 'simulator', robot, model_file),
+                     profile)
+    push_estimator = PushEstimator(robot, estimator or sensor_settings(node_settings(
+        EstimatorSettings, 'push_estimator', robot, model_file), profile))
     for request in requests:
         sim.request(request.stamp_ns * 1e-9, request.force, request.torque)
-    times, positions, velocities, torques, pushes, estimates, phases, events = [], [], [], [], [], [], [], []
+    times, positions, velocities, true_positions, true_velocities, torques = [], [], [], [], [], []
+    phases, events = [], []
+    pushes, moments, estimates, outputs = [], [], [], []
     levers = robot.foot_levers()
     foot_ok = True
     sample = sim.sample()
-    schedule = gain_scheduler.rest()
+    schedule = policy.rest()
     while sample.time < duration - 1e-9 and sample.fall is None:
         readings = [sample.reactions[c.name] for c in robot.contacts]
         state = np.concatenate([sample.position, sample.velocity])
-        bounds = foot_bounds(robot.effort_limit, levers, np.array([r.normal for r in readings]), cop_margin)
-        tau = control_torque(schedule.gains, state, schedule.desired, bounds, desired_effort=schedule.efforts)
-        estimate = push_estimator.update(sample.time, sample.position, sample.velocity, sample.effort,
+        bounds = foot_bounds(robot.effort_limit, levers, np.array([r.normal for r in readings]),
+                             cop_margin)
+        tau = control_torque(schedule.gains, state, schedule.desired, bounds,
+                             desired_effort=schedule.efforts)
+        estimate = push_estimator.update(sample.time, sample.position, sample.velocity,
+                                         sample.effort,
                                          [np.concatenate([r.force, r.moment]) for r in readings])
-        schedule = gain_scheduler.schedule(estimate)
+        schedule = policy.schedule(estimate)
         times.append(sample.time)
         positions.append(sample.position)
         velocities.append(sample.velocity)
+        true_position, true_velocity = sim.true_joint_state()
+        true_positions.append(true_position)
+        true_velocities.append(true_velocity)
         phases.append(sample.phase)
         events += sample.events
         foot_ok &= sample.phase == robot.all_contacts and all(
-            bool(np.all(r.foot_violations(c.limits) <= 0)) for c, r in zip(robot.contacts, readings))
+            bool(np.all(r.foot_violations(c.limits) <= 0))
+            for c, r in zip(robot.contacts, readings))
         torques.append(tau)
         pushes.append(sample.push_force)
+        moments.append(sample.push_moment)
+        outputs.append(estimate.to_array())
         estimates.append(estimate.force * direction_vector(estimate.direction))
         sim.command(tau)
         sample = sim.step_period()
-    return ClosedLoopRun(np.array(times), np.array(positions), np.array(velocities), np.array(torques),
-                         np.array(pushes), np.array(estimates), tuple(phases), tuple(events), foot_ok, sample.fall)
+    return ClosedLoopRun(np.array(times), np.array(positions), np.array(velocities),
+                         np.array(true_positions), np.array(true_velocities), np.array(torques),
+                         np.array(pushes), np.array(estimates), np.array(moments),
+                         np.array(outputs), tuple(phases), tuple(events), foot_ok, sample.fall)
 
 
 def replay_bag(robot: ContactRobot, impulse_table: GainTable, constant_table: GainTable, bag: Path,
-               start: float = 1.0, tail: float = 2.0, cop_margin: float = 0.95) -> ClosedLoopRun:
-    """Replay a push bag offline, its time zero at ``start`` s, running ``tail`` s past its end."""
+               start: float = 1.0, tail: float = 2.0, cop_margin: float = 0.95,
+               profile: RobotProfile = NOMINAL,
+               estimator: EstimatorSettings | None = None) -> ClosedLoopRun:
+    """
+    Replay a push bag offline, its time zero at ``start`` s, running ``tail`` s past its end.
+
+    On the robot of ``profile`` (``estimator`` as in :func:`run_closed_loop`).
+    """
     offset = int(round(start * 1e9))
     requests = tuple(r.shifted(offset) for r in load_push_schedule(bag))
     duration = requests[-1].stamp_ns * 1e-9 + tail
-    return run_closed_loop(robot, impulse_table, constant_table, requests, duration, cop_margin)
+    return run_closed_loop(robot, impulse_table, constant_table, requests, duration, cop_margin,
+                           estimator, profile=profile)

@@ -1,4 +1,5 @@
-"""Closed-loop runs of u = clip(u_d − K(x − x_d)) on a robot standing on its feet (NumPy, Pinocchio).
+"""
+Closed-loop runs of u = clip(u_d − K(x − x_d)) on a robot standing on its feet (NumPy, Pinocchio).
 
 The controller holds its efforts over each control period; physics runs at the model file's
 ``physics_dt`` through :class:`ContactDynamics`, feet lifting and landing as they will.  The
@@ -13,14 +14,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-
 from balance_ros.core.control.law import control_torque, foot_bounds
 from balance_ros.core.dynamics.contact import ContactDynamics, ContactState
 from balance_ros.core.model.contact_robot import Phase
 from balance_ros.core.model.robot import PushPoint
-from balance_ros.core.optimization.evaluation import SETTLE_DRIFT, SETTLE_VELOCITY, SETTLE_WINDOW, Verdict
+from balance_ros.core.optimization.evaluation import (
+    SETTLE_DRIFT, SETTLE_VELOCITY, SETTLE_WINDOW, Verdict,
+)
 from balance_ros.core.optimization.rollout import FOOT_CHECKS
+import numpy as np
 
 LIFTED = 1.0
 """The lift-off margin of a foot off the ground (a violation: any value > 0 is one)."""
@@ -28,7 +30,8 @@ LIFTED = 1.0
 
 @dataclass(frozen=True)
 class ContactRun:
-    """Per-period traces of one run (``n`` periods; a fall ends it early).
+    """
+    Per-period traces of one run (``n`` periods; a fall ends it early).
 
     ``states`` (nx × n+1) are controller states at period starts, ``efforts`` (nu × n),
     ``foot_margins`` (n_feet × 4 × n) each foot's worst (lift-off, slip, CoP x, CoP y) excess in
@@ -47,7 +50,7 @@ class ContactRun:
 
     @property
     def cost(self) -> float:
-        """The paper's total cost of the run."""
+        """Return the paper's total cost of the run."""
         return float(self.stage_costs.sum())
 
 
@@ -55,8 +58,11 @@ def run_contact_loop(
     dynamics: ContactDynamics, gains: np.ndarray, desired: np.ndarray, desired_efforts: np.ndarray,
     profile: np.ndarray, point: PushPoint | None, start: ContactState, cop_margin: float | None,
 ) -> ContactRun:
-    """Run the loop for ``profile.shape[1]`` control periods; ``profile`` (3 × periods) is the world
-    push force held over each period, applied at ``point``."""
+    """
+    Run the loop for ``profile.shape[1]`` control periods.
+
+    ``profile`` (3 × periods) is the world push force held over each period, applied at ``point``.
+    """
     robot = dynamics.robot
     spec = robot.spec
     levers = robot.foot_levers()
@@ -84,7 +90,8 @@ def run_contact_loop(
                 events.append(((k * spec.substeps + step + 1) * spec.physics_dt, name))
             for c, (name, foot) in enumerate(zip(names, limits)):
                 reaction = result.reactions[name]
-                excess = reaction.foot_violations(foot) if name in state.phase else np.array([LIFTED, 0.0, 0.0, 0.0])
+                excess = reaction.foot_violations(foot) if name in state.phase else np.array(
+                    [LIFTED, 0.0, 0.0, 0.0])
                 worst[c] = np.maximum(worst[c], excess)
             state = result.state
         normals = np.array([result.reactions[name].normal for name in names])
@@ -95,32 +102,41 @@ def run_contact_loop(
         if fall:
             break
     n = len(efforts)
-    return ContactRun(np.arange(n + 1) * spec.control_period, np.array(states).T, np.array(efforts).T,
-                      np.stack(margins, axis=2), tuple(phases), tuple(events), np.array(costs), fall)
+    return ContactRun(
+        np.arange(n + 1) * spec.control_period,
+        np.array(states).T,
+        np.array(efforts).T, np.stack(margins, axis=2), tuple(phases), tuple(events),
+        np.array(costs), fall)
 
 
-def _standing_normals(dynamics: ContactDynamics, start: ContactState, efforts: np.ndarray) -> np.ndarray:
+def _standing_normals(dynamics: ContactDynamics, start: ContactState,
+                      efforts: np.ndarray) -> np.ndarray:
     """Each foot's normal force at the start, as a sensor would read it before the first period."""
     tau = dynamics.generalized_force(start.q, start.v, efforts, np.zeros(3), None)
     _, _, wrenches = dynamics.solve(start, tau)
-    return np.array([wrenches[c.name][2] if c.name in wrenches else 0.0 for c in dynamics.robot.contacts])
+    return np.array(
+        [wrenches[c.name][2] if c.name in wrenches else 0.0 for c in dynamics.robot.contacts])
 
 
 def _fall(robot, x: np.ndarray, time: float) -> str | None:
     n = robot.nu
     if not np.all(np.isfinite(x)):
-        return f"non-finite state at t={time:.3f} s"
+        return f'non-finite state at t={time:.3f} s'
     q = x[:n]
     outside = (q <= robot.position_lower) | (q >= robot.position_upper)
     if np.any(outside):
-        return f"joint {robot.joint_names[int(np.argmax(outside))]} left its limits at t={time:.3f} s"
+        return (f'joint {robot.joint_names[int(np.argmax(outside))]} left its limits at '
+                f't={time:.3f} s')
     return None
 
 
 def judge_contact_run(robot, run: ContactRun) -> Verdict:
-    """Paper: finite, inside the joint limits throughout, at rest at the end.  Physical foot:
-    additionally every foot stays on the ground, inside its friction cone, with its centre of
-    pressure on its sole, throughout."""
+    """
+    Paper: finite, inside the joint limits throughout, at rest at the end.
+
+    Physical foot: additionally every foot stays on the ground, inside its friction cone, with its
+    centre of pressure on its sole, throughout.
+    """
     if run.fall:
         return Verdict(False, False, run.fall)
     n = robot.nu
@@ -129,10 +145,11 @@ def judge_contact_run(robot, run: ContactRun) -> Verdict:
     speed = float(np.max(np.abs(run.states[n:, -1])))
     drift = float(np.max(np.abs(q[:, window] - q[:, -1:])))
     if speed > SETTLE_VELOCITY or drift > SETTLE_DRIFT:
-        return Verdict(False, False, f"not at rest at the end (speed {speed:.3f}, drift {drift:.3f})")
+        return Verdict(False, False,
+                       f'not at rest at the end (speed {speed:.3f}, drift {drift:.3f})')
     worst = np.max(run.foot_margins, axis=2)
     if np.any(worst > 0):
-        broken = [f"{c.name}: {check}" for c, row in zip(robot.contacts, worst)
+        broken = [f'{c.name}: {check}' for c, row in zip(robot.contacts, worst)
                   for check, w in zip(FOOT_CHECKS, row) if w > 0]
         return Verdict(True, False, f"physical foot violated: {', '.join(broken)}")
-    return Verdict(True, True, "recovered")
+    return Verdict(True, True, 'recovered')

@@ -1,4 +1,7 @@
-"""Gain tables: optimised K, desired states and efforts over a grid of push size, height and direction.
+"""
+Gain tables: optimised K, desired states and efforts over a grid of push size.
+
+Height and direction.
 
 A table is one JSON file (format ``balance_ros.gain_table``, version 2), self-describing:
 the model (name, URDF path and SHA-256, optionally the model description file), joint,
@@ -11,55 +14,57 @@ migrated in memory; ``save`` always writes version 2.  See ``gain_tables/README.
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 import json
 import math
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from balance_ros.core.errors import TableError
 from balance_ros.core.model.contact_robot import ContactRobot
-from balance_ros.core.model.robot import RobotModel
 from balance_ros.core.model.push import PushKind
+from balance_ros.core.model.robot import RobotModel
+import numpy as np
 
-FORMAT = "balance_ros.gain_table"
+FORMAT = 'balance_ros.gain_table'
 VERSION = 2
-SIZE_UNITS = {PushKind.IMPULSE: "N*s", PushKind.CONSTANT: "N"}
-AXES = ("size", "height", "direction")
+SIZE_UNITS = {PushKind.IMPULSE: 'N*s', PushKind.CONSTANT: 'N'}
+AXES = ('size', 'height', 'direction')
 """The grid dimensions, in the order of the leading indices of every ``grid`` array."""
 
 GRID_FIELDS: tuple[tuple[str, str, tuple[str, ...], str], ...] = (
-    ("K", "gains", ("efforts", "states"), "number"),
-    ("x_desired", "desired", ("states",), "number"),
-    ("u_desired", "u_desired", ("efforts",), "number"),
-    ("cost", "cost", (), "number"),
-    ("converged", "converged", (), "boolean"),
-    ("recovered_paper", "recovered_paper", (), "boolean"),
-    ("recovered_physical", "recovered_physical", (), "boolean"),
-    ("blend_above_recovers", "blend_above_recovers", (), "boolean"),
-    ("blend_larger_recovers", "blend_larger_recovers", (), "boolean"),
-    ("note", "note", (), "string"),
+    ('K', 'gains', ('efforts', 'states'), 'number'),
+    ('x_desired', 'desired', ('states',), 'number'),
+    ('u_desired', 'u_desired', ('efforts',), 'number'),
+    ('cost', 'cost', (), 'number'),
+    ('converged', 'converged', (), 'boolean'),
+    ('recovered_paper', 'recovered_paper', (), 'boolean'),
+    ('recovered_physical', 'recovered_physical', (), 'boolean'),
+    ('blend_above_recovers', 'blend_above_recovers', (), 'boolean'),
+    ('blend_larger_recovers', 'blend_larger_recovers', (), 'boolean'),
+    ('note', 'note', (), 'string'),
 )
 """Each ``grid`` array of a version-2 file: key, TableEntry attribute, dimensions after the
 grid's (size, height, direction), and the type of its elements."""
-OPTIONAL_GRID_FIELDS = {"blend_larger_recovers": False}
+OPTIONAL_GRID_FIELDS = {'blend_larger_recovers': False}
 """Grid arrays that files written before they existed lack, and the value read in their place
 (blends between sizes were not checked then: not verified)."""
 VECTOR_FIELDS = tuple((key, attr, dims) for key, attr, dims, _ in GRID_FIELDS if dims)
 """The grid fields with a vector or matrix per entry (K, x_d, u_d), which must be finite:
 key, TableEntry attribute, dimensions."""
 
-_DIMENSION_NAMES = {"size": "size on axis 'size'", "height": "height on axis 'height'",
-                    "direction": "direction on axis 'direction'", "efforts": "name in 'efforts'",
-                    "states": "name in 'states'"}
+_DIMENSION_NAMES = {'size': "size on axis 'size'", 'height': "height on axis 'height'",
+                    'direction': "direction on axis 'direction'", 'efforts': "name in 'efforts'",
+                    'states': "name in 'states'"}
 
 
 @dataclass(frozen=True)
 class TableEntry:
-    """One grid point: the push it was optimised for, gains K (nu, nx), desired state x_d (nx,),
-    desired efforts u_d (nu,; zeros when omitted) and flags."""
+    """
+    One grid point: the push it was optimised for, gains K (nu, nx), desired state x_d (nx,).
+
+    Desired efforts u_d (nu,; zeros when omitted) and flags.
+    """
 
     size: float
     height: float
@@ -70,22 +75,27 @@ class TableEntry:
     converged: bool
     recovered_paper: bool
     recovered_physical: bool
-    note: str = ""
+    note: str = ''
     blend_above_recovers: bool = True
-    """Whether the gains halfway between this entry and the next height up recover the halfway push."""
+    """Whether the gains halfway between this entry and the next height up recover the halfway
+    push."""
     u_desired: np.ndarray | None = None
     blend_larger_recovers: bool = True
-    """Whether the gains halfway between this entry and the next size up recover the halfway push."""
+    """Whether the gains halfway between this entry and the next size up recover the halfway
+    push."""
 
     def __post_init__(self) -> None:
         if self.u_desired is None:
-            object.__setattr__(self, "u_desired", np.zeros(np.shape(self.gains)[0]))
+            object.__setattr__(self, 'u_desired', np.zeros(np.shape(self.gains)[0]))
 
 
 @dataclass(frozen=True)
 class Lookup:
-    """Gains K (nu, nx), desired state x_d (nx,) and efforts u_d (nu,; zeros when omitted)
-    for a push, and how the lookup got them."""
+    """
+    Gains K (nu, nx), desired state x_d (nx,) and efforts u_d (nu,; zeros when omitted) for a push.
+
+    And how the lookup got them.
+    """
 
     gains: np.ndarray
     desired: np.ndarray
@@ -96,7 +106,7 @@ class Lookup:
 
     def __post_init__(self) -> None:
         if self.u_desired is None:
-            object.__setattr__(self, "u_desired", np.zeros(self.gains.shape[0]))
+            object.__setattr__(self, 'u_desired', np.zeros(self.gains.shape[0]))
 
 
 @dataclass(frozen=True)
@@ -109,7 +119,8 @@ class ModelSpecFile:
 
 @dataclass(frozen=True, eq=False)
 class GainTable:
-    """A validated gain table.
+    """
+    A validated gain table.
 
     ``entries`` are kept in row order (by height, then direction, then size ascending);
     ``gains`` (n_s, n_h, n_d, nu, nx), ``desired`` (n_s, n_h, n_d, nx) and ``u_desired``
@@ -143,46 +154,51 @@ class GainTable:
     def __post_init__(self) -> None:
         name = self._name
         if self.efforts is None:
-            object.__setattr__(self, "efforts", self.joints)
+            object.__setattr__(self, 'efforts', self.joints)
         for axis_name, axis in zip(AXES, self._axes):
             if axis.ndim != 1 or axis.size == 0 or not np.all(np.isfinite(axis)):
-                raise TableError(f"{name}: axis '{axis_name}' must be a non-empty list of finite numbers")
+                raise TableError(
+                    f"{name}: axis '{axis_name}' must be a non-empty list of finite numbers")
             if np.any(np.diff(axis) <= 0):
                 raise TableError(f"{name}: axis '{axis_name}' must be strictly increasing")
         if self.sizes[0] < 0:
-            raise TableError(f"{name}: push sizes must be >= 0")
-        counts = {"efforts": len(self.efforts), "states": len(self.states)}
+            raise TableError(f'{name}: push sizes must be >= 0')
+        counts = {'efforts': len(self.efforts), 'states': len(self.states)}
         shapes = {attr: tuple(counts[d] for d in dims) for _, attr, dims in VECTOR_FIELDS}
         grid: dict[tuple[int, int, int], TableEntry] = {}
         for i, entry in enumerate(self.entries):
-            where = f"{name}: entry {i}"
+            where = f'{name}: entry {i}'
             for label, attr, _ in VECTOR_FIELDS:
                 if np.shape(getattr(entry, attr)) != shapes[attr]:
-                    raise TableError(f"{where}: {label} has shape {np.shape(getattr(entry, attr))}, expected "
-                                     f"{shapes[attr]} ({counts['efforts']} efforts, {counts['states']} states)")
+                    raise TableError(
+                        f'{where}: {label} has shape {np.shape(getattr(entry, attr))}, expected '
+                        f"{shapes[attr]} ({counts['efforts']} efforts, {counts['states']} states)")
             key = tuple(_index(axis, value, where, axis_name) for axis_name, axis, value
                         in zip(AXES, self._axes, (entry.size, entry.height, entry.direction)))
             if key in grid:
-                raise TableError(f"{where}: duplicate grid point {key}")
+                raise TableError(f'{where}: duplicate grid point {key}')
             grid[key] = entry
         if len(grid) != math.prod(self.shape):
-            raise TableError(f"{name}: {len(grid)} entries, but the axes need {math.prod(self.shape)}")
+            raise TableError(
+                f'{name}: {len(grid)} entries, but the axes need {math.prod(self.shape)}')
         points = [grid[key] for key in np.ndindex(self.shape)]
         for label, attr, _ in VECTOR_FIELDS:
-            values = np.array([getattr(e, attr) for e in points], dtype=float).reshape(self.shape + shapes[attr])
+            values = np.array([getattr(e, attr) for e in points],
+                              dtype=float).reshape(self.shape + shapes[attr])
             bad = np.argwhere(~np.isfinite(values))
             if bad.size:
-                raise TableError(f"{name}: {label} is not finite at {self._describe(tuple(bad[0][:3]))}")
+                raise TableError(
+                    f'{name}: {label} is not finite at {self._describe(tuple(bad[0][:3]))}')
             values.flags.writeable = False
             object.__setattr__(self, attr, values)
         n_s, n_h, n_d = self.shape
         rows = tuple(grid[(i, j, k)] for j in range(n_h) for k in range(n_d) for i in range(n_s))
-        object.__setattr__(self, "entries", rows)
-        object.__setattr__(self, "_grid", grid)
+        object.__setattr__(self, 'entries', rows)
+        object.__setattr__(self, '_grid', grid)
 
     @property
     def _name(self) -> str:
-        return str(self.path) if self.path else "<gain table>"
+        return str(self.path) if self.path else '<gain table>'
 
     @property
     def _axes(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -190,40 +206,47 @@ class GainTable:
 
     @property
     def shape(self) -> tuple[int, int, int]:
-        """The grid's shape (n_s, n_h, n_d)."""
+        """Return the grid's shape, (n_s, n_h, n_d)."""
         return self.sizes.size, self.heights.size, self.directions.size
 
     def _describe(self, key: tuple[int, int, int]) -> str:
         i, j, k = key
-        return (f"size {self.sizes[i]:g}, height {self.heights[j]:g}, direction {self.directions[k]:g} "
-                f"(grid index [{i}][{j}][{k}])")
+        return (
+            f'size {self.sizes[i]:g}, height {self.heights[j]:g}, direction '
+            f'{self.directions[k]:g} (grid index [{i}][{j}][{k}])')
 
     def entry(self, size_index: int, height_index: int, direction_index: int) -> TableEntry:
-        """The entry at grid indices."""
+        """Return the entry at grid indices."""
         return self._grid[(size_index, height_index, direction_index)]
 
     def check_model(self, model: RobotModel | ContactRobot) -> None:
-        """Raise TableError unless the table was made for this model (its URDF, and the model file
-        where the table records one) and joint order."""
+        """
+        Raise TableError unless the table was made.
+
+        For this model (its URDF, and the model file where the table records one) and joint order.
+        """
         name = self._name
         urdf = model.spec.urdf if isinstance(model, ContactRobot) else model.urdf_path
         if self.urdf_sha256 != model.checksum:
             raise TableError(
-                f"{name}: made for URDF sha256 {self.urdf_sha256[:12]}…, but {urdf} has "
-                f"{model.checksum[:12]}… (regenerate the table with balance-optimize)"
+                f'{name}: made for URDF sha256 {self.urdf_sha256[:12]}…, but {urdf} has '
+                f'{model.checksum[:12]}… (regenerate the table with balance-optimize)'
             )
         if isinstance(model, ContactRobot) and self.model_spec is not None \
                 and self.model_spec.sha256 != model.spec_checksum:
             raise TableError(
-                f"{name}: made for model file sha256 {self.model_spec.sha256[:12]}…, but {model.spec.path} has "
-                f"{model.spec_checksum[:12]}… (regenerate the table with balance-optimize)"
-            )
+                f'{name}: made for model file sha256 {self.model_spec.sha256[:12]}…, but '
+                f'{model.spec.path} has {model.spec_checksum[:12]}… (regenerate the table with '
+                'balance-optimize)')
         if self.joints != model.joint_names:
-            raise TableError(f"{name}: joint order {self.joints} differs from the model's {model.joint_names}")
+            raise TableError(
+                f"{name}: joint order {self.joints} differs from the model's {model.joint_names}")
 
     def lookup(self, size: float, height: float, direction: float) -> Lookup:
-        """Gains, desired state and desired efforts for a push: multilinear in size and height,
-        clamped to the grid edges.
+        """
+        Gains, desired state and desired efforts for a push.
+
+        Multilinear in size and height, clamped to the grid edges.
 
         Directions interpolate linearly around the circle when the axis has three or more
         directions; a planar table (e.g. forward and backward only) uses the nearest one.
@@ -232,8 +255,8 @@ class GainTable:
         lower height's (size's) entries).
         """
         clamped: list[str] = []
-        size_pairs = _bracket(self.sizes, size, "size", clamped)
-        height_pairs = _bracket(self.heights, height, "height", clamped)
+        size_pairs = _bracket(self.sizes, size, 'size', clamped)
+        height_pairs = _bracket(self.heights, height, 'height', clamped)
         direction_pairs = self._direction_weights(direction, clamped)
         gains = np.zeros(self.gains.shape[3:])
         desired = np.zeros(self.desired.shape[3:])
@@ -251,8 +274,9 @@ class GainTable:
                     desired += weight * self.desired[i, j, k]
                     u_desired += weight * self.u_desired[i, j, k]
                     entry = self._grid[(i, j, k)]
-                    verified = ((entry.blend_above_recovers or not blended or j != height_pairs[0][0])
-                                and (entry.blend_larger_recovers or not size_blended or i != size_pairs[0][0]))
+                    verified = (
+                        (entry.blend_above_recovers or not blended or j != height_pairs[0][0]) and
+                        (entry.blend_larger_recovers or not size_blended or i != size_pairs[0][0]))
                     paper &= entry.recovered_paper and verified
                     physical &= entry.recovered_physical and verified
         return Lookup(gains, desired, tuple(clamped), paper, physical, u_desired)
@@ -265,46 +289,54 @@ class GainTable:
         distances = [abs(math.remainder(wrapped - a, 2 * math.pi)) for a in axis]
         nearest = int(np.argmin(distances))
         if distances[nearest] > 1e-6:
-            clamped.append("direction")
+            clamped.append('direction')
         return [(nearest, 1.0)]
 
     def to_json(self) -> dict[str, Any]:
-        """The table as a version-2 JSON object."""
-        model: dict[str, Any] = {"name": self.model_name, "urdf": self.urdf, "sha256": self.urdf_sha256}
+        """Return the table as a version-2 JSON object."""
+        model: dict[str, Any] = {
+            'name': self.model_name, 'urdf': self.urdf, 'sha256': self.urdf_sha256
+        }
         if self.model_spec is not None:
-            model["spec"] = {"path": self.model_spec.path, "sha256": self.model_spec.sha256}
+            model['spec'] = {'path': self.model_spec.path, 'sha256': self.model_spec.sha256}
         points = [self._grid[key] for key in np.ndindex(self.shape)]
         return {
-            "format": FORMAT, "version": VERSION, "kind": self.kind.value, "model": model,
-            "joints": list(self.joints), "efforts": list(self.efforts), "states": list(self.states),
-            "size_unit": SIZE_UNITS[self.kind],
-            "axes": {"size": self.sizes.tolist(), "height": self.heights.tolist(),
-                     "direction": self.directions.tolist()},
-            "cost": {"control_period": self.control_period, "state_weight": list(self.state_weight),
-                     "torque_weight": list(self.torque_weight)},
-            "provenance": self.provenance,
-            "grid": {key: np.array([getattr(e, attr) for e in points], dtype=object if leaf == "string" else None)
-                     .reshape(self.shape + np.shape(getattr(points[0], attr))).tolist()
-                     for key, attr, _, leaf in GRID_FIELDS},
+            'format': FORMAT, 'version': VERSION, 'kind': self.kind.value, 'model': model,
+            'joints': list(self.joints), 'efforts': list(self.efforts), 'states':
+            list(self.states), 'size_unit': SIZE_UNITS[self.kind], 'axes': {
+                'size': self.sizes.tolist(), 'height': self.heights.tolist(), 'direction':
+                self.directions.tolist()
+            }, 'cost': {
+                'control_period': self.control_period, 'state_weight': list(self.state_weight),
+                'torque_weight': list(self.torque_weight)
+            }, 'provenance': self.provenance, 'grid': {
+                key:
+                np.array([getattr(e, attr) for e in points], dtype=object if leaf == 'string' else
+                         None).reshape(self.shape + np.shape(getattr(points[0], attr))).tolist()
+                for key, attr, _, leaf in GRID_FIELDS
+            },
         }
 
     def save(self, path: Path) -> None:
         """Write the table as version-2 JSON (atomically)."""
         path = Path(path)
-        tmp = path.with_suffix(path.suffix + ".tmp")
-        tmp.write_text(_dumps(self.to_json()) + "\n")
+        tmp = path.with_suffix(path.suffix + '.tmp')
+        tmp.write_text(_dumps(self.to_json()) + '\n')
         tmp.replace(path)
 
 
 def _dumps(value: Any, indent: int = 0) -> str:
-    """JSON text, one item per line, except that lists of scalars (the rows of K, x_d, ...)
-    stay on one line."""
-    pad, end = " " * (indent + 1), "\n" + " " * indent
+    """
+    JSON text, one item per line.
+
+    Except that lists of scalars (the rows of K, x_d, ...) stay on one line.
+    """
+    pad, end = ' ' * (indent + 1), '\n' + ' ' * indent
     if isinstance(value, dict) and value:
-        items = [f"{pad}{json.dumps(k)}: {_dumps(v, indent + 1)}" for k, v in value.items()]
-        return "{\n" + ",\n".join(items) + end + "}"
+        items = [f'{pad}{json.dumps(k)}: {_dumps(v, indent + 1)}' for k, v in value.items()]
+        return '{\n' + ',\n'.join(items) + end + '}'
     if isinstance(value, (list, tuple)) and any(isinstance(v, (list, tuple, dict)) for v in value):
-        return "[\n" + ",\n".join(pad + _dumps(v, indent + 1) for v in value) + end + "]"
+        return '[\n' + ',\n'.join(pad + _dumps(v, indent + 1) for v in value) + end + ']'
     return json.dumps(value)
 
 
@@ -315,15 +347,16 @@ def _index(axis: np.ndarray, value: float, where: str, name: str) -> int:
     return int(matches[0])
 
 
-def _bracket(axis: np.ndarray, value: float, name: str, clamped: list[str]) -> list[tuple[int, float]]:
+def _bracket(axis: np.ndarray, value: float, name: str,
+             clamped: list[str]) -> list[tuple[int, float]]:
     if not math.isfinite(value):
-        raise TableError(f"cannot look up a non-finite {name} ({value})")
+        raise TableError(f'cannot look up a non-finite {name} ({value})')
     if value < axis[0] or value > axis[-1]:
         clamped.append(name)
     value = min(max(value, axis[0]), axis[-1])
     if axis.size == 1:
         return [(0, 1.0)]
-    upper = int(min(max(np.searchsorted(axis, value, side="right"), 1), axis.size - 1))
+    upper = int(min(max(np.searchsorted(axis, value, side='right'), 1), axis.size - 1))
     lower = upper - 1
     t = (value - axis[lower]) / (axis[upper] - axis[lower])
     return [(lower, 1.0 - t), (upper, t)]
@@ -334,7 +367,7 @@ def _bracket_periodic(axis: np.ndarray, value: float) -> list[tuple[int, float]]
     order = np.argsort(angles)
     angles = angles[order]
     value = value % (2 * math.pi)
-    upper = int(np.searchsorted(angles, value, side="right")) % angles.size
+    upper = int(np.searchsorted(angles, value, side='right')) % angles.size
     lower = (upper - 1) % angles.size
     span = (angles[upper] - angles[lower]) % (2 * math.pi) or 2 * math.pi
     t = ((value - angles[lower]) % (2 * math.pi)) / span
@@ -360,11 +393,14 @@ def _is_number(value: Any) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
-_LEAF_TYPES = {"number": _is_number, "boolean": lambda v: isinstance(v, bool), "string": lambda v: isinstance(v, str)}
+_LEAF_TYPES = {
+    'number': _is_number, 'boolean': lambda v: isinstance(v, bool), 'string':
+    lambda v: isinstance(v, str)
+}
 
 
 def _numbers(doc: dict[str, Any], key: str, name: str) -> list[float]:
-    """A list of numbers (JSON integers or reals)."""
+    """Return a list of numbers (JSON integers or reals)."""
     values = _require(doc, key, list, name)
     if not all(_is_number(v) for v in values):
         raise TableError(f"{name}: field '{key}' must be a list of numbers")
@@ -372,7 +408,7 @@ def _numbers(doc: dict[str, Any], key: str, name: str) -> list[float]:
 
 
 def _names(doc: dict[str, Any], key: str, name: str) -> tuple[str, ...]:
-    """A list of distinct names."""
+    """Return a list of distinct names."""
     values = _require(doc, key, list, name)
     if not all(isinstance(v, str) for v in values) or len(set(values)) != len(values):
         raise TableError(f"{name}: field '{key}' must be a list of distinct names")
@@ -380,116 +416,138 @@ def _names(doc: dict[str, Any], key: str, name: str) -> tuple[str, ...]:
 
 
 def _leaves(value: Any, shape: tuple[int, ...], dims: tuple[str, ...], at: str) -> list[Any]:
-    """The elements of a nested list of ``shape`` (one dimension per name in ``dims``), in C order."""
+    """
+    Return the elements of a nested list of ``shape`` (one dimension per name in ``dims``).
+
+    In C order.
+    """
     if not shape:
         return [value]
     if not isinstance(value, list) or len(value) != shape[0]:
-        got = f"{len(value)} item(s)" if isinstance(value, list) else f"a {type(value).__name__}"
-        raise ValueError(f"{at} has {got}, expected {shape[0]} (one per {_DIMENSION_NAMES[dims[0]]})")
-    return [leaf for n, item in enumerate(value) for leaf in _leaves(item, shape[1:], dims[1:], f"{at}[{n}]")]
+        got = f'{len(value)} item(s)' if isinstance(value, list) else f'a {type(value).__name__}'
+        raise ValueError(
+            f'{at} has {got}, expected {shape[0]} (one per {_DIMENSION_NAMES[dims[0]]})')
+    return [
+        leaf for n, item in enumerate(value)
+        for leaf in _leaves(item, shape[1:], dims[1:], f'{at}[{n}]')
+    ]
 
 
-def _grid_values(grid: dict[str, Any], key: str, dims: tuple[str, ...], leaf: str, sizes: dict[str, int],
-                 name: str) -> list[Any]:
-    """The values of one ``grid`` array, one per grid point in C order (arrays for K, x_d, u_d)."""
+def _grid_values(grid: dict[str, Any], key: str, dims: tuple[str, ...], leaf: str,
+                 sizes: dict[str, int], name: str) -> list[Any]:
+    """
+    Return the values of one ``grid`` array.
+
+    One per grid point in C order (arrays for K, x_d, u_d).
+    """
     dims = AXES + dims
     shape = tuple(sizes[d] for d in dims)
     try:
         leaves = _leaves(_require(grid, key, list, name), shape, dims, key)
     except ValueError as exc:
-        raise TableError(f"{name}: '{key}' must have shape {shape} ({' × '.join(dims)}), but {exc}") from exc
+        raise TableError(
+            f"{name}: '{key}' must have shape {shape} ({' × '.join(dims)}), but {exc}") from exc
     if not all(map(_LEAF_TYPES[leaf], leaves)):
         raise TableError(f"{name}: every element of '{key}' must be a {leaf}")
-    if leaf != "number":
+    if leaf != 'number':
         return leaves
     values = np.array(leaves, dtype=float)
-    return list(values.reshape((math.prod(shape[:3]),) + shape[3:])) if len(dims) > 3 else values.tolist()
+    return list(values.reshape((math.prod(shape[:3]), ) +
+                               shape[3:])) if len(dims) > 3 else values.tolist()
 
 
 def _model_spec(model: dict[str, Any], name: str) -> ModelSpecFile | None:
-    """The optional ``model.spec`` {path, sha256}."""
-    spec = model.get("spec")
+    """Return the optional ``model.spec`` {path, sha256}."""
+    spec = model.get('spec')
     if spec is None:
         return None
-    if not (isinstance(spec, dict) and isinstance(spec.get("path"), str) and isinstance(spec.get("sha256"), str)):
-        raise TableError(f"{name}: model: field 'spec' must be an object with the strings 'path' and 'sha256'")
-    return ModelSpecFile(spec["path"], spec["sha256"])
+    if not (isinstance(spec, dict) and isinstance(spec.get('path'), str)
+            and isinstance(spec.get('sha256'), str)):
+        raise TableError(
+            f"{name}: model: field 'spec' must be an object with the strings 'path' and 'sha256'")
+    return ModelSpecFile(spec['path'], spec['sha256'])
 
 
 def _header(doc: dict[str, Any], name: str, version: int) -> dict[str, Any]:
-    """The GainTable fields other than the entries, from either version."""
+    """Return the GainTable fields other than the entries, from either version."""
     try:
-        kind = PushKind(_require(doc, "kind", str, name))
+        kind = PushKind(_require(doc, 'kind', str, name))
     except ValueError as exc:
         raise TableError(f"{name}: kind must be 'impulse' or 'constant'") from exc
-    if _require(doc, "size_unit", str, name) != SIZE_UNITS[kind]:
-        raise TableError(f"{name}: size_unit of a {kind.value} table must be {SIZE_UNITS[kind]!r}")
-    model = _require(doc, "model", dict, name)
-    axes = _require(doc, "axes", dict, name)
-    cost = _require(doc, "cost", dict, name)
-    joints = _names(doc, "joints", name)
-    provenance = dict(_require(doc, "provenance", dict, name))
+    if _require(doc, 'size_unit', str, name) != SIZE_UNITS[kind]:
+        raise TableError(f'{name}: size_unit of a {kind.value} table must be {SIZE_UNITS[kind]!r}')
+    model = _require(doc, 'model', dict, name)
+    axes = _require(doc, 'axes', dict, name)
+    cost = _require(doc, 'cost', dict, name)
+    joints = _names(doc, 'joints', name)
+    provenance = dict(_require(doc, 'provenance', dict, name))
     if version == 1:
-        provenance["migrated_from_version"] = 1
+        provenance['migrated_from_version'] = 1
     return {
-        "kind": kind,
-        "model_name": _require(model, "name", str, name + ": model"),
-        "urdf": _require(model, "urdf", str, name + ": model"),
-        "urdf_sha256": _require(model, "sha256", str, name + ": model"),
-        "model_spec": _model_spec(model, name) if version > 1 else None,
-        "joints": joints,
-        "efforts": joints if version == 1 else _names(doc, "efforts", name),
-        "states": _names(doc, "states", name),
-        "sizes": np.array(_numbers(axes, "size", name + ": axes")),
-        "heights": np.array(_numbers(axes, "height", name + ": axes")),
-        "directions": np.array(_numbers(axes, "direction", name + ": axes")),
-        "control_period": float(_require(cost, "control_period", (int, float), name + ": cost")),
-        "state_weight": tuple(_numbers(cost, "state_weight", name + ": cost")),
-        "torque_weight": tuple(_numbers(cost, "torque_weight", name + ": cost")),
-        "provenance": provenance,
+        'kind': kind,
+        'model_name': _require(model, 'name', str, name + ': model'),
+        'urdf': _require(model, 'urdf', str, name + ': model'),
+        'urdf_sha256': _require(model, 'sha256', str, name + ': model'),
+        'model_spec': _model_spec(model, name) if version > 1 else None,
+        'joints': joints,
+        'efforts': joints if version == 1 else _names(doc, 'efforts', name),
+        'states': _names(doc, 'states', name),
+        'sizes': np.array(_numbers(axes, 'size', name + ': axes')),
+        'heights': np.array(_numbers(axes, 'height', name + ': axes')),
+        'directions': np.array(_numbers(axes, 'direction', name + ': axes')),
+        'control_period': float(_require(cost, 'control_period', (int, float), name + ': cost')),
+        'state_weight': tuple(_numbers(cost, 'state_weight', name + ': cost')),
+        'torque_weight': tuple(_numbers(cost, 'torque_weight', name + ': cost')),
+        'provenance': provenance,
     }
 
 
 def _v1_entries(doc: dict[str, Any], name: str) -> tuple[TableEntry, ...]:
-    """The entries of a version-1 file (a list of objects), with u_d = 0."""
+    """Return the entries of a version-1 file (a list of objects), with u_d = 0."""
     entries = []
-    for i, raw in enumerate(_require(doc, "entries", list, name)):
-        where = f"{name}: entry {i}"
+    for i, raw in enumerate(_require(doc, 'entries', list, name)):
+        where = f'{name}: entry {i}'
         if not isinstance(raw, dict):
-            raise TableError(f"{where}: not a JSON object")
+            raise TableError(f'{where}: not a JSON object')
         try:
             entries.append(
                 TableEntry(
-                    size=float(raw["size"]), height=float(raw["height"]), direction=float(raw["direction"]),
-                    gains=np.array(raw["K"], dtype=float), desired=np.array(raw["x_desired"], dtype=float),
-                    cost=float(raw["cost"]), converged=bool(raw["converged"]),
-                    recovered_paper=bool(raw["recovered_paper"]),
-                    recovered_physical=bool(raw["recovered_physical"]), note=str(raw.get("note", "")),
-                    blend_above_recovers=_flag(raw, "blend_above_recovers", where),
+                    size=float(raw['size']),
+                    height=float(raw['height']),
+                    direction=float(raw['direction']),
+                    gains=np.array(raw['K'], dtype=float),
+                    desired=np.array(raw['x_desired'], dtype=float),
+                    cost=float(raw['cost']),
+                    converged=bool(raw['converged']),
+                    recovered_paper=bool(raw['recovered_paper']),
+                    recovered_physical=bool(raw['recovered_physical']),
+                    note=str(raw.get('note', '')),
+                    blend_above_recovers=_flag(raw, 'blend_above_recovers', where),
                     blend_larger_recovers=False,  # version 1 never checked blends between sizes
-                )
-            )
+                ))
         except KeyError as exc:
-            raise TableError(f"{where}: missing field {exc}") from exc
+            raise TableError(f'{where}: missing field {exc}') from exc
         except (TypeError, ValueError) as exc:
-            raise TableError(f"{where}: malformed value ({exc})") from exc
+            raise TableError(f'{where}: malformed value ({exc})') from exc
     return tuple(entries)
 
 
 def _v2_entries(doc: dict[str, Any], name: str, header: dict[str, Any]) -> tuple[TableEntry, ...]:
-    """The entries of a version-2 file, from its ``grid`` arrays."""
-    where = name + ": grid"
-    grid = _require(doc, "grid", dict, name)
+    """Return the entries of a version-2 file, from its ``grid`` arrays."""
+    where = name + ': grid'
+    grid = _require(doc, 'grid', dict, name)
     unknown = sorted(set(grid) - {key for key, *_ in GRID_FIELDS})
     if unknown:
         raise TableError(f"{where}: unknown field(s) {', '.join(map(repr, unknown))}")
-    axes = header["sizes"], header["heights"], header["directions"]
+    axes = header['sizes'], header['heights'], header['directions']
     sizes = {**{d: axis.size for d, axis in zip(AXES, axes)},
-             "efforts": len(header["efforts"]), "states": len(header["states"])}
+             'efforts': len(header['efforts']), 'states': len(header['states'])}
     count = math.prod(sizes[d] for d in AXES)
-    values = {attr: (_grid_values(grid, key, dims, leaf, sizes, where) if key in grid or key not in OPTIONAL_GRID_FIELDS
-                     else [OPTIONAL_GRID_FIELDS[key]] * count)
-              for key, attr, dims, leaf in GRID_FIELDS}
+    values = {
+        attr: (_grid_values(grid, key, dims, leaf, sizes, where) if key in grid
+               or key not in OPTIONAL_GRID_FIELDS else [OPTIONAL_GRID_FIELDS[key]] * count)
+        for key, attr, dims, leaf in GRID_FIELDS
+    }
     return tuple(
         TableEntry(size=float(axes[0][i]), height=float(axes[1][j]), direction=float(axes[2][k]),
                    **{attr: column[n] for attr, column in values.items()})
@@ -498,33 +556,40 @@ def _v2_entries(doc: dict[str, Any], name: str, header: dict[str, Any]) -> tuple
 
 
 def table_from_json(doc: Any, name: str, path: Path | None = None) -> GainTable:
-    """Build and validate a table from its JSON object (version 1 or 2); errors name the file and the field."""
+    """
+    Build and validate a table from its JSON object (version 1 or 2).
+
+    Errors name the file and the field.
+    """
     if not isinstance(doc, dict):
-        raise TableError(f"{name}: not a JSON object")
-    if doc.get("format") != FORMAT:
+        raise TableError(f'{name}: not a JSON object')
+    if doc.get('format') != FORMAT:
         raise TableError(f"{name}: format is {doc.get('format')!r}, expected {FORMAT!r}")
-    version = doc.get("version")
+    version = doc.get('version')
     if version not in (1, VERSION) or isinstance(version, bool):
-        raise TableError(f"{name}: version {version!r} is not supported (expected 1 or {VERSION})")
+        raise TableError(f'{name}: version {version!r} is not supported (expected 1 or {VERSION})')
     header = _header(doc, name, version)
     entries = _v1_entries(doc, name) if version == 1 else _v2_entries(doc, name, header)
     return GainTable(**header, entries=entries, path=path)
 
 
 def read_document(path: str | Path) -> Any:
-    """The parsed JSON of a table file (not yet validated)."""
+    """Return the parsed JSON of a table file (not yet validated)."""
     path = Path(path)
     if not path.is_file():
-        raise TableError(f"{path}: gain table file not found")
+        raise TableError(f'{path}: gain table file not found')
     try:
         return json.loads(path.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise TableError(f"{path}: not valid JSON ({exc})") from exc
+        raise TableError(f'{path}: not valid JSON ({exc})') from exc
 
 
 def load_table(path: str | Path, model: RobotModel | ContactRobot | None = None) -> GainTable:
-    """Load and validate a table file (version 1 is migrated in memory: u_d = 0, efforts = joints);
-    with ``model``, also check it was made for that model."""
+    """
+    Load and validate a table file (version 1 is migrated in memory: u_d = 0, efforts = joints).
+
+    With ``model``, also check it was made for that model.
+    """
     path = Path(path)
     table = table_from_json(read_document(path), str(path), path)
     if model is not None:

@@ -1,7 +1,9 @@
-"""The control law u = clip(u_d − K(x − x_d)), shared by rollouts (CasADi) and the controller (NumPy).
+"""
+The control law u = clip(u_d − K(x − x_d)), shared by rollouts (CasADi) and the controller (NumPy).
 
 u_d is the desired effort at the desired state: zero at the zero-torque leans of the sagittal
-model, the knees' upright force in the lateral model (:mod:`balance_ros.core.optimization.statics`).
+model, the knees' upright force in the lateral model
+(:mod:`balance_ros.core.optimization.statics`).
 
 The clip is the URDF's effort limits, except at the foot joints: their limit is the paper's
 cap (the torque the sole can carry at body weight) scaled by the normal force the foot's
@@ -30,11 +32,14 @@ def effort_bounds(
     return effort_limit * (1 - foot_mask + foot_mask * load)
 
 
-def foot_bounds(
-    effort_limit: np.ndarray, foot_levers: np.ndarray, normals: np.ndarray, cop_margin: float | None,
-) -> np.ndarray:
-    """Per-effort bound (nu,) of a robot on several feet: the effort limit, and at each foot's
-    joints the torque its sole carries before it tips, ``margin × min(limit, lever × normal)``.
+def foot_bounds(effort_limit: np.ndarray, foot_levers: np.ndarray, normals: np.ndarray,
+                cop_margin: float | None,
+                ) -> np.ndarray:
+    """
+    Per-effort bound (nu,) of a robot on several feet.
+
+    The effort limit, and at each foot's joints the torque its sole carries before it tips,
+    ``margin × min(limit, lever × normal)``.
 
     ``foot_levers`` (n_feet × nu) is the sole half-extent each foot's joint tips the foot about
     (0 where the joint does not act on that foot), ``normals`` (n_feet,) the measured normal
@@ -48,12 +53,17 @@ def foot_bounds(
     if cop_margin is None:
         grounded = (levers > 0).T @ (normals > 0) > 0
         return np.where(on_foot & ~grounded, 0.0, effort_limit)
-    return np.where(on_foot, cop_margin * np.minimum(effort_limit, levers.T @ normals), effort_limit)
+    return np.where(on_foot, cop_margin * np.minimum(effort_limit, levers.T @ normals),
+                    effort_limit)
 
 
 def control_torque(
     gains: ArrayLike, state: ArrayLike, desired: ArrayLike, bounds: ArrayLike,
     fmin: MinMax = np.minimum, fmax: MinMax = np.maximum, desired_effort: ArrayLike = 0.0,
 ) -> ArrayLike:
-    """u = u_d − K(x − x_d), each entry clipped to ±bound (u_d: ``desired_effort``, default 0)."""
+    """
+    Return u = u_d − K(x − x_d).
+
+    Each entry clipped to ±bound (u_d: ``desired_effort``, default 0).
+    """
     return fmin(fmax(desired_effort - gains @ (state - desired), -bounds), bounds)

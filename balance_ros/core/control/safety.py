@@ -1,5 +1,8 @@
-"""The torque controller's safety layer (ROS-free): input validation, lockstep pairing of
-joint states with the schedule, stale-input fallback and the final torque guard.
+"""
+The torque controller's safety layer (ROS-free).
+
+Input validation, lockstep pairing of joint states with the schedule, stale-input fallback and the
+final torque guard.
 
 :class:`SafeController` receives plain values from the node (stamps in seconds, wall times
 from a steady clock) and returns an :class:`Output`: the command to publish, if any, and the
@@ -21,7 +24,8 @@ fresh foot wrench, a command paired in time, a finite torque):
   that do not match the labels, a data length that does not match the dimensions, or a
   non-finite gain reject the message (``gains rejected``); the last valid gains stay in use.
 * The command is u = clip(u_d − K(x − x_d)) (``law.control_torque``), clipped per foot
-  (``law.foot_bounds``): each foot's joints to margin × min(limit, lever × that foot's normal force).
+  (``law.foot_bounds``): each foot's joints to margin × min(limit, lever × that foot's normal
+  force).
 * Startup: until valid gains / a valid desired state arrive, the startup table's entry for
   no push (size 0 at the head, direction 0) is used (its K, x_d and u_d), so the robot balances
   from the first joint state without the scheduler.
@@ -33,13 +37,16 @@ fresh foot wrench, a command paired in time, a finite torque):
   desired state pairs with the newest of them.
 * ``mode`` ``lockstep`` (one hop, deterministic): the joint state stamped t_{k+1} is commanded
   with the schedule computed from the previous commanded joint state (stamped t_k): the newest
-  held schedule stamped ≤ t_k (if all are newer, the newest).  It goes out at once when a schedule stamped ≥ t_k is held (in
-  a healthy loop it arrived during the previous period), else as soon as one arrives, or at
-  the first timer tick after ``schedule_timeout`` (wall) with the newest held
-  (``schedule late``).  A joint state arriving while another still waits replaces it and is
-  commanded at once (``schedule late``).  The first joint state (and the first after a stale
-  episode) goes out at once with the newest schedule held.  core/control/closed_loop.py runs the
-  same rule offline.
+  held schedule stamped ≤ t_k (if all are newer, the newest), and with each foot's wrench of its
+  own stamp t_{k+1} (the simulator publishes them together, but DDS orders no two topics).  It
+  goes out at once when a schedule stamped ≥ t_k and those wrenches are held (in a healthy loop
+  the schedule arrived during the previous period), else as soon as the missing ones arrive, or
+  at the first timer tick after ``schedule_timeout`` (wall) with the newest held (``schedule
+  late``, or ``foot wrench late`` when only wrenches were missing).  Only feet that have sent a
+  valid wrench are waited for (a stack without a foot's sensor is not held up).  A joint state
+  arriving while another still waits replaces it and is commanded at once (late).  The first
+  joint state (and the first after a stale episode) does not wait for a schedule: it uses the
+  newest held.  core/control/closed_loop.py runs the same rule offline.
 * ``mode`` ``realtime`` (hardware): every joint state is commanded at once with the newest
   schedule held; one stamped more than ``schedule_age_periods`` control periods before the
   joint state is too old: the startup (no-push) schedule is used instead and ``schedule
@@ -64,97 +71,106 @@ fresh foot wrench, a command paired in time, a finite torque):
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+import math
 from typing import Any
 
-import numpy as np
-
+from balance_ros.core.control.gain_table import GainTable
 from balance_ros.core.control.law import control_torque, foot_bounds
 from balance_ros.core.errors import ConfigError, TableError
-from balance_ros.core.control.gain_table import GainTable
 from balance_ros.core.io.interfaces import parse_gain_labels, parse_stamp_label
-from balance_ros.core.model.joints import name_indices
 from balance_ros.core.model.contact_robot import ContactRobot
+from balance_ros.core.model.joints import name_indices
 from balance_ros.core.optimization.statics import Statics
-from balance_ros.core.settings import RobotSettings, positive, require, setting
+from balance_ros.core.settings import (
+    NON_NEGATIVE, POSITIVE, Range, require, RobotSettings, setting,
+)
+import numpy as np
 
-JOINT_REJECTED = "joint state rejected"
-OUT_OF_ORDER = "joint state out of order"
-STALE = "joint states stale"
-GAINS_REJECTED = "gains rejected"
-DESIRED_REJECTED = "desired state rejected"
-WRENCH_REJECTED = "foot wrench rejected"
-FOOT_STALE = "foot load stale"
-SCHEDULE_LATE = "schedule late"
-SCHEDULE_STALE = "schedule stale"
-TORQUE_NOT_FINITE = "torque not finite"
+JOINT_REJECTED = 'joint state rejected'
+OUT_OF_ORDER = 'joint state out of order'
+STALE = 'joint states stale'
+GAINS_REJECTED = 'gains rejected'
+DESIRED_REJECTED = 'desired state rejected'
+WRENCH_REJECTED = 'foot wrench rejected'
+FOOT_STALE = 'foot load stale'
+SCHEDULE_LATE = 'schedule late'
+WRENCH_LATE = 'foot wrench late'
+SCHEDULE_STALE = 'schedule stale'
+TORQUE_NOT_FINITE = 'torque not finite'
 
-FALLBACKS = ("damping", "zero")
-MODES = ("lockstep", "realtime")
+FALLBACKS = ('damping', 'zero')
+MODES = ('lockstep', 'realtime')
 HELD_SCHEDULES = 16
-"""Received schedules kept for the lockstep pairing (the scheduler is at most this many periods ahead)."""
-
-
-def _count(name: str, value: Any, minimum: int) -> None:
-    require(isinstance(value, int) and not isinstance(value, bool) and value >= minimum, name, value,
-            f"must be an integer >= {minimum}")
-
-
-def _fraction(name: str, value: Any, low_open: bool) -> None:
-    ok = isinstance(value, (int, float)) and math.isfinite(value) and value <= 1.0
-    ok = ok and (value > 0.0 if low_open else value >= 0.0)
-    require(ok, name, value, "must be in (0, 1]" if low_open else "must be in [0, 1]")
+"""Received schedules kept for the lockstep pairing (the scheduler is at most this many periods
+ahead)."""
 
 
 @dataclass(frozen=True)
 class ControllerSettings(RobotSettings):
-    """Parameters of the torque controller node."""
+    """
+    Parameters of the torque controller node.
+
+    (the dynamic ones apply from the next input or tick).
+    """
 
     startup_table: str = setting(
-        "gain_tables/sagittal_impulse.json",
+        'gain_tables/sagittal_impulse.json',
         "gain table whose no-push entry (size 0 at the head) is used until the scheduler's gains "
-        "and desired state arrive; absolute or relative to the package share directory")
-    stale_periods: int = setting(5, "no valid joint state for this many control periods (ROS clock: sim time under use_sim_time) → fallback")
+        'and desired state arrive; absolute or relative to the package share directory')
+    stale_periods: int = setting(
+        5,
+        'no valid joint state for this many control periods (ROS clock: sim time under '
+        'use_sim_time) → fallback',
+        Range(1), dynamic=True)
     mode: str = setting(
-        "lockstep", "'lockstep': command the joint state of t_k+1 with the schedule computed from t_k (one hop, "
-                    "deterministic); 'realtime': command every joint state at once with the newest schedule")
+        'lockstep',
+        "'lockstep': command the joint state of t_k+1 with the schedule computed from t_k (one "
+        "hop, deterministic); 'realtime': command every joint state at once with the newest "
+        'schedule')
     schedule_timeout: float = setting(
-        0.05, "lockstep: wall seconds to wait for the schedule of the previous joint state before commanding "
-              "with the newest held")
+        0.05,
+        'lockstep: wall seconds to wait for the schedule of the previous joint state and each '
+        "foot's wrench of its own stamp before commanding with the newest held", POSITIVE,
+        dynamic=True)
     schedule_age_periods: int = setting(
-        10, "realtime: a schedule stamped more than this many control periods before the joint state is stale; "
-            "the startup (no-push) schedule is used instead")
+        10,
+        'realtime: a schedule stamped more than this many control periods before the joint state '
+        'is stale; the startup (no-push) schedule is used instead', Range(1), dynamic=True)
     cop_margin: float = setting(
-        0.95, "each foot's joints are clipped to this margin x min(effort limit, sole lever x the foot's "
-              "measured normal force)")
+        0.95,
+        "each foot's joints are clipped to this margin x min(effort limit, sole lever x the "
+        "foot's "
+        'measured normal force)', Range(0.0, 1.0, open_low=True), dynamic=True)
     foot_load_timeout: int = setting(
-        5, "a foot wrench stamped more than this many control periods from the joint state is stale")
+        5,
+        'a foot wrench stamped more than this many control periods from the joint state is stale',
+        Range(0), dynamic=True)
     stale_foot_load: float = setting(
-        0.5, "while a foot's wrench is stale, its clip assumes this fraction of its upright normal force "
-             "(never more than its last valid one)")
-    fallback: str = setting("damping", "command while joint states are stale: 'damping' or 'zero'")
-    damping: float = setting(20.0, "damping gain D (N m s/rad) of the fallback tau = u_d - D v_last")
+        0.5,
+        "while a foot's wrench is stale, its clip assumes this fraction of its upright normal "
+        'force (never more than its last valid one)', Range(0.0, 1.0), dynamic=True)
+    fallback: str = setting('damping', "command while joint states are stale: 'damping' or 'zero'",
+                            dynamic=True)
+    damping: float = setting(20.0,
+                             'damping gain D (N m s/rad) of the fallback tau = u_d - D v_last',
+                             NON_NEGATIVE, dynamic=True)
     damping_periods: int = setting(
-        20, "the damping fallback uses the last valid velocity until it is this many control periods old "
-            "(wall time), then commands the desired efforts u_d alone")
+        20,
+        'the damping fallback uses the last valid velocity until it is this many control periods '
+        'old (wall time), then commands the desired efforts u_d alone (at least stale_periods)',
+        Range(1), dynamic=True)
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        require(isinstance(self.startup_table, str) and self.startup_table != "", "startup_table",
-                self.startup_table, "must be a gain table path")
-        _count("stale_periods", self.stale_periods, 1)
-        require(self.mode in MODES, "mode", self.mode, f"must be one of {MODES}")
-        positive("schedule_timeout", self.schedule_timeout)
-        _count("schedule_age_periods", self.schedule_age_periods, 1)
-        _fraction("cop_margin", self.cop_margin, low_open=True)
-        _count("foot_load_timeout", self.foot_load_timeout, 0)
-        _fraction("stale_foot_load", self.stale_foot_load, low_open=False)
-        require(self.fallback in FALLBACKS, "fallback", self.fallback, f"must be one of {FALLBACKS}")
-        require(isinstance(self.damping, (int, float)) and math.isfinite(self.damping) and self.damping >= 0,
-                "damping", self.damping, "must be a finite number >= 0")
-        _count("damping_periods", self.damping_periods, self.stale_periods)
+        require(isinstance(self.startup_table, str) and self.startup_table != '', 'startup_table',
+                self.startup_table, 'must be a gain table path')
+        require(self.mode in MODES, 'mode', self.mode, f'must be one of {MODES}')
+        require(self.fallback in FALLBACKS, 'fallback', self.fallback,
+                f'must be one of {FALLBACKS}')
+        require(self.damping_periods >= self.stale_periods, 'damping_periods',
+                self.damping_periods, f'must be at least stale_periods ({self.stale_periods})')
 
 
 @dataclass(frozen=True)
@@ -179,8 +195,12 @@ Event = Problem | Cleared
 
 @dataclass(frozen=True)
 class Output:
-    """What the node does after an input: publish ``command`` (torques in the ``joints``
-    parameter order) unless it is None, and report ``events``."""
+    """
+    What the node does after an input.
+
+    Publish ``command`` (torques in the ``joints`` parameter order) unless it is None, and report
+    ``events``.
+    """
 
     command: np.ndarray | None
     events: tuple[Event, ...] = ()
@@ -198,44 +218,50 @@ class Schedule:
 def _finite(values: Sequence[float], what: str) -> np.ndarray:
     array = np.asarray(values, dtype=float)
     if not np.all(np.isfinite(array)):
-        raise ConfigError(f"{what}: non-finite values {array.tolist()}")
+        raise ConfigError(f'{what}: non-finite values {array.tolist()}')
     return array
 
 
-def match_joint_state(names: Sequence[str], positions: Sequence[float], velocities: Sequence[float],
+def match_joint_state(names: Sequence[str], positions: Sequence[float],
+                      velocities: Sequence[float],
                       expected_joints: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
     """Positions and velocities in the order of ``expected_joints``, matched by name."""
-    for label, values in (("positions", positions), ("velocities", velocities)):
+    for label, values in (('positions', positions), ('velocities', velocities)):
         if len(values) != len(names):
-            raise ConfigError(f"joint state: {len(names)} names but {len(values)} {label}")
-    index = name_indices(names, expected_joints, "joint state")
-    q = _finite(positions, "joint state positions")[index]
-    v = _finite(velocities, "joint state velocities")[index]
+            raise ConfigError(f'joint state: {len(names)} names but {len(values)} {label}')
+    index = name_indices(names, expected_joints, 'joint state')
+    q = _finite(positions, 'joint state positions')[index]
+    v = _finite(velocities, 'joint state velocities')[index]
     return q, v
 
 
 def match_gains(labels: Sequence[str], sizes: Sequence[int], data: Sequence[float], offset: int,
                 joints: Sequence[str], states: Sequence[str]) -> tuple[np.ndarray, float | None]:
-    """K (len(joints) × len(states)) from a row-major gains message, rows and columns by name, and
-    its schedule stamp (s) from an optional third dimension of size 1 (``interfaces.stamp_label``)."""
+    """
+    K (len(joints) × len(states)) from a row-major gains message, rows and columns by name.
+
+    And its schedule stamp (s) from an optional third dimension of size 1
+    (``interfaces.stamp_label``).
+    """
     if len(labels) not in (2, 3) or len(sizes) != len(labels):
-        raise ConfigError(f"gains: {len(labels)} layout dimensions, expected 2 (efforts, states) and "
-                          "optionally a stamp")
+        raise ConfigError(
+            f'gains: {len(labels)} layout dimensions, expected 2 (efforts, states) and '
+            'optionally a stamp')
     stamp = None
     if len(labels) == 3:
         if sizes[2] != 1:
-            raise ConfigError(f"gains: the stamp dimension has size {sizes[2]}, expected 1")
+            raise ConfigError(f'gains: the stamp dimension has size {sizes[2]}, expected 1')
         stamp = parse_stamp_label(labels[2])
     efforts, columns = parse_gain_labels((labels[0], labels[1]))
     if (len(efforts), len(columns)) != tuple(sizes[:2]):
-        raise ConfigError(f"gains: dimension sizes {list(sizes[:2])} do not match the labels "
-                          f"({len(efforts)} efforts, {len(columns)} states)")
+        raise ConfigError(f'gains: dimension sizes {list(sizes[:2])} do not match the labels '
+                          f'({len(efforts)} efforts, {len(columns)} states)')
     if offset < 0 or len(data) != offset + len(efforts) * len(columns):
-        raise ConfigError(f"gains: {len(data)} values with offset {offset} for a "
-                          f"{len(efforts)}x{len(columns)} matrix")
-    rows = name_indices(efforts, joints, "gains efforts")
-    cols = name_indices(columns, states, "gains states")
-    matrix = _finite(data[offset:], "gains").reshape(len(efforts), len(columns))
+        raise ConfigError(f'gains: {len(data)} values with offset {offset} for a '
+                          f'{len(efforts)}x{len(columns)} matrix')
+    rows = name_indices(efforts, joints, 'gains efforts')
+    cols = name_indices(columns, states, 'gains states')
+    matrix = _finite(data[offset:], 'gains').reshape(len(efforts), len(columns))
     return matrix[np.ix_(rows, cols)], stamp
 
 
@@ -249,50 +275,76 @@ def guard_torque(tau: np.ndarray, effort_limit: np.ndarray) -> tuple[np.ndarray,
 
 def fallback_torque(mode: str, damping: float, efforts: np.ndarray, velocity: np.ndarray | None,
                     bounds: np.ndarray) -> np.ndarray:
-    """Fallback command (nu,): for 'damping' the desired efforts u_d (nu,) − D v (without a
-    velocity: u_d alone), clipped to ±bounds; for 'zero' zeros."""
-    if mode != "damping":
+    """
+    Fallback command (nu,): for 'damping' the desired efforts u_d (nu,) − D v.
+
+    (without a velocity: u_d alone), clipped to ±bounds; for 'zero' zeros.
+    """
+    if mode != 'damping':
         return np.zeros_like(bounds)
-    with np.errstate(all="ignore"):
+    with np.errstate(all='ignore'):
         tau = efforts if velocity is None else efforts - damping * velocity
         return np.clip(tau, -bounds, bounds)
 
 
-def match_efforts(names: Sequence[str], efforts: Sequence[float], expected_joints: Sequence[str]) -> np.ndarray:
-    """A desired state's efforts u_d in the order of ``expected_joints``; none at all: zeros."""
+def match_efforts(names: Sequence[str], efforts: Sequence[float],
+                  expected_joints: Sequence[str]) -> np.ndarray:
+    """
+    Return a desired state's efforts u_d in the order of ``expected_joints``; none at all.
+
+    Zeros.
+    """
     if len(efforts) == 0:
         return np.zeros(len(expected_joints))
     if len(efforts) != len(names):
-        raise ConfigError(f"desired state: {len(names)} names but {len(efforts)} efforts (give one per name, or none)")
-    return _finite(efforts, "desired state efforts")[name_indices(names, expected_joints, "desired state")]
+        raise ConfigError(
+            f'desired state: {len(names)} names but {len(efforts)} efforts (give one per name, or '
+            'none)'
+        )
+    return _finite(efforts, 'desired state efforts')[name_indices(names, expected_joints,
+                                                                  'desired state')]
 
 
 def startup_schedule(table: GainTable, model: ContactRobot) -> Schedule:
-    """The table's no-push schedule: size 0, at the head, direction 0 (TableError if it does not fit)."""
+    """
+    Return the table's no-push schedule.
+
+    Size 0, at the head, direction 0 (TableError if it does not fit).
+    """
     table.check_model(model)
     if table.states != model.state_names:
-        raise TableError(f"{table.path}: state order {table.states} differs from the model's {model.state_names}")
+        raise TableError(
+            f"{table.path}: state order {table.states} differs from the model's "
+            f'{model.state_names}'
+        )
     lookup = table.lookup(0.0, model.head_height(), 0.0)
     return Schedule(lookup.gains, lookup.desired, lookup.u_desired)
 
 
 def _newest(waiting: dict[float, Any]) -> dict[float, Any]:
-    """The HELD_SCHEDULES newest entries of a stamp-keyed dict."""
+    """Return the HELD_SCHEDULES newest entries of a stamp-keyed dict."""
     return dict(sorted(waiting.items())[-HELD_SCHEDULES:])
 
 
 @dataclass(frozen=True)
 class _Pending:
-    """A joint state waiting for the schedule stamped ``needs`` (lockstep)."""
+    """
+    A joint state waiting (lockstep) for its inputs.
+
+    A schedule stamped at least ``needs`` (-inf: none) and each foot's wrench of its ``stamp``;
+    it is commanded with the newest schedule stamped ≤ ``until``.
+    """
 
     stamp: float
     state: np.ndarray
     wall: float
     needs: float
+    until: float
 
 
 class SafeController:
-    """The controller's state machine; every method returns what to publish and report.
+    """
+    The controller's state machine; every method returns what to publish and report.
 
     Stamps are message stamps in seconds (finite: builtin Time), ``now`` is steady wall time
     (the schedule timeout), ``clock`` the node's ROS clock (staleness): sim time under
@@ -300,7 +352,8 @@ class SafeController:
     a silent robot (or a realtime simulator) does.  ``clock`` defaults to ``now``.
     """
 
-    def __init__(self, settings: ControllerSettings, model: ContactRobot, startup: Schedule) -> None:
+    def __init__(self, settings: ControllerSettings, model: ContactRobot,
+                 startup: Schedule) -> None:
         self._settings = settings
         self._model = model
         # model joint m is command entry where[m]; the command lists tau in the inverse order
@@ -311,9 +364,11 @@ class SafeController:
         self._feet = tuple(c.name for c in model.contacts)
         upright = Statics(model).upright.wrenches
         self._upright_normal = np.array([upright[name][2] for name in self._feet])
-        self._startup = Schedule(*(np.array(a, dtype=float) for a in (startup.gains, startup.desired, startup.efforts)))
+        self._startup = Schedule(*(np.array(a, dtype=float)
+                                   for a in (startup.gains, startup.desired, startup.efforts)))
         self._gains = self._startup.gains.copy()
-        """The newest valid unstamped gains (in use at once; a desired state without stamped gains pairs with them)."""
+        """The newest valid unstamped gains (in use at once; a desired state without
+        stamped gains pairs with them)."""
         self._stamped_gains: dict[float, np.ndarray] = {}
         """Stamped gains waiting for their desired state."""
         self._stamped_desired: dict[float, tuple[np.ndarray, np.ndarray]] = {}
@@ -330,25 +385,41 @@ class SafeController:
         self._last_velocity: np.ndarray | None = None
         self._pending: _Pending | None = None
 
+    def reconfigure(self, settings: ControllerSettings) -> None:
+        """
+        Use ``settings`` from the next input or tick on.
+
+        A run-time change of the fields marked dynamic (the others shaped this controller and must
+        stay those it was built with).
+        """
+        self._settings = settings
+
     @property
     def feet(self) -> tuple[str, ...]:
-        """The feet whose wrenches the controller takes (model contact order)."""
+        """Return the feet whose wrenches the controller takes (model contact order)."""
         return self._feet
 
     @property
     def schedule(self) -> Schedule:
-        """The newest valid schedule held (gains, desired state, desired efforts)."""
-        latest = self._held[-1][1] if self._held else Schedule(self._gains, self._active.desired, self._active.efforts)
+        """Return the newest valid schedule held (gains, desired state, desired efforts)."""
+        latest = self._held[-1][1] if self._held else Schedule(self._gains, self._active.desired,
+                                                               self._active.efforts)
         return Schedule(latest.gains.copy(), latest.desired.copy(), latest.efforts.copy())
 
-    def on_gains(self, labels: Sequence[str], sizes: Sequence[int], data: Sequence[float], offset: int) -> Output:
-        """A gains message (layout labels and sizes, data, data offset); stamped gains wait for the
-        desired state of their stamp, unstamped ones pair with the next desired state."""
+    def on_gains(self, labels: Sequence[str], sizes: Sequence[int], data: Sequence[float],
+                 offset: int) -> Output:
+        """
+        Return a gains message (layout labels and sizes, data, data offset).
+
+        Stamped gains wait for the desired state of their stamp, unstamped ones pair with the next
+        desired state.
+        """
         try:
-            gains, stamp = match_gains(labels, sizes, data, offset, self._model.joint_names, self._model.state_names)
+            gains, stamp = match_gains(labels, sizes, data, offset, self._model.joint_names,
+                                       self._model.state_names)
         except ConfigError as exc:
-            return Output(None, (Problem(GAINS_REJECTED, f"kept the last valid gains: {exc}",
-                                         values={"reason": str(exc)}),))
+            return Output(None, (Problem(GAINS_REJECTED, f'kept the last valid gains: {exc}',
+                                         values={'reason': str(exc)}),))
         events: list[Event] = [Cleared(GAINS_REJECTED)]
         if stamp is None:  # a scheduler that does not stamp its gains: they apply at once
             self._gains = gains
@@ -364,14 +435,19 @@ class SafeController:
 
     def on_desired(self, stamp: float, names: Sequence[str], positions: Sequence[float],
                    velocities: Sequence[float], efforts: Sequence[float] = ()) -> Output:
-        """A desired state (x_d, and u_d in its efforts: none means zeros), paired with its gains
-        into the schedule stamped ``stamp``; commands a waiting joint state it completes."""
+        """
+        Return a desired state (x_d, and u_d in its efforts: none means zeros).
+
+        Paired with its gains into the schedule stamped ``stamp``; commands a waiting joint state
+        it completes.
+        """
         try:
             q, v = match_joint_state(names, positions, velocities, self._model.joint_names)
             u = match_efforts(names, efforts, self._model.joint_names)
         except ConfigError as exc:
-            return Output(None, (Problem(DESIRED_REJECTED, f"kept the last valid desired state: {exc}",
-                                         values={"reason": str(exc), "stamp": stamp}),))
+            return Output(None,
+                          (Problem(DESIRED_REJECTED, f'kept the last valid desired state: {exc}',
+                                   values={'reason': str(exc), 'stamp': stamp}), ))
         events: list[Event] = [Cleared(DESIRED_REJECTED)]
         desired = np.concatenate([q, v])
         if stamp in self._stamped_gains:
@@ -383,78 +459,109 @@ class SafeController:
 
     def _hold(self, stamp: float, schedule: Schedule, events: list[Event]) -> Output:
         """Keep a complete schedule; command a waiting joint state it completes."""
-        self._held = [(t, h) for t, h in self._held if t < stamp][-(HELD_SCHEDULES - 1):] + [(stamp, schedule)]
-        if self._pending is None or stamp < self._pending.needs:
+        self._held = [(t, h) for t, h in self._held if t < stamp
+                      ][-(HELD_SCHEDULES - 1):] + [(stamp, schedule)]
+        return self._release(events)
+
+    def _missing(self, pending: _Pending) -> tuple[bool, list[str]]:
+        """Return whether a waiting joint state lacks its schedule, and the feet it lacks."""
+        schedule = bool(self._held) and self._held[-1][0] < pending.needs
+        feet = [foot for foot, stamp in zip(self._feet, self._wrench_stamp)
+                if stamp < pending.stamp]  # exact: both from one stamp; nan: never heard from
+        return schedule, feet
+
+    def _release(self, events: list[Event]) -> Output:
+        """Command the waiting joint state if its schedule and foot wrenches are held."""
+        pending = self._pending
+        if pending is None or self._missing(pending) != (False, []):
             return Output(None, tuple(events))
-        pending, self._pending = self._pending, None
-        events.append(Cleared(SCHEDULE_LATE))
-        return self._command(pending.stamp, pending.state, self._schedule_until(pending.needs), events)
+        self._pending = None
+        events += [Cleared(SCHEDULE_LATE), Cleared(WRENCH_LATE)]
+        return self._command(pending.stamp, pending.state, self._schedule_until(pending.until),
+                             events)
 
     def on_foot_wrench(self, foot: str, stamp: float, wrench: Sequence[float]) -> Output:
-        """A foot's wrench (force xyz, torque xyz in its sensor frame) stamped ``stamp``."""
+        """Return a foot's wrench (force xyz, torque xyz in its sensor frame) stamped ``stamp``."""
         index = self._feet.index(foot)
         values = np.asarray(wrench, dtype=float)
         if not np.all(np.isfinite(values)):
-            return Output(None, (Problem(WRENCH_REJECTED, f"ignored a wrench of {foot} with values {values.tolist()}",
-                                         values={"foot": foot, "stamp": stamp}),))
+            return Output(None, (Problem(
+                WRENCH_REJECTED, f'ignored a wrench of {foot} with values {values.tolist()}',
+                values={'foot': foot, 'stamp': stamp}), ))
         self._normal[index] = values[2]
         self._wrench_stamp[index] = stamp
-        return Output(None, (Cleared(WRENCH_REJECTED),))
+        return self._release([Cleared(WRENCH_REJECTED)])
 
     def on_joint_state(self, stamp: float, names: Sequence[str], positions: Sequence[float],
-                       velocities: Sequence[float], now: float, clock: float | None = None) -> Output:
-        """A joint state received at wall time ``now``; commands it unless it must wait for its schedule."""
+                       velocities: Sequence[float], now: float,
+                       clock: float | None = None) -> Output:
+        """
+        Return a joint state received at wall time ``now``.
+
+        Commands it unless it must wait for its schedule.
+        """
         try:
             q, v = match_joint_state(names, positions, velocities, self._model.joint_names)
         except ConfigError as exc:
-            return Output(None, (Problem(JOINT_REJECTED, f"no command: {exc}",
-                                         values={"reason": str(exc), "stamp": stamp}),))
+            return Output(None, (Problem(JOINT_REJECTED, f'no command: {exc}',
+                                         values={'reason': str(exc), 'stamp': stamp}),))
         previous = self._last_stamp
         if previous is not None and stamp <= previous:
-            return Output(None, (Problem(OUT_OF_ORDER, f"dropped a joint state stamped {stamp} (last used "
-                                         f"{previous})", values={"stamp": stamp, "last": previous}),))
-        self._last_stamp, self._last_clock, self._last_velocity = stamp, now if clock is None else clock, v
+            return Output(
+                None, (Problem(OUT_OF_ORDER, f'dropped a joint state stamped {stamp} (last used '
+                               f'{previous})', values={'stamp': stamp, 'last': previous}), ))
+        self._last_stamp, self._last_clock, self._last_velocity = (
+            stamp, now if clock is None else clock, v)
         events: list[Event] = [Cleared(JOINT_REJECTED), Cleared(OUT_OF_ORDER), Cleared(STALE)]
         state = np.concatenate([q, v])
-        if self._settings.mode == "realtime":
+        if self._settings.mode == 'realtime':
             return self._command(stamp, state, self._fresh_schedule(stamp, events), events)
         if self._pending is not None:
             waited, self._pending = self._pending, None
-            events.append(self._late(waited.stamp, "a newer joint state arrived before its schedule"))
+            events.append(self._late(waited, 'a newer joint state arrived before them'))
             return self._command(stamp, state, self._schedule_until(stamp), events)
-        if previous is None or not self._held:
-            return self._command(stamp, state, self._schedule_until(math.inf), events)
-        if self._held[-1][0] < previous:
-            self._pending = _Pending(stamp, state, now, previous)
-            return Output(None, tuple(events))
-        events.append(Cleared(SCHEDULE_LATE))
-        return self._command(stamp, state, self._schedule_until(previous), events)
+        first = previous is None or not self._held
+        self._pending = _Pending(stamp, state, now, -math.inf if first else previous,
+                                 math.inf if first else previous)
+        return self._release(events)
 
     def tick(self, now: float, clock: float | None = None) -> Output:
-        """The control-period timer at wall time ``now``: schedule timeout, stale detection, fallback."""
+        """
+        Return the control-period timer at wall time ``now``.
+
+        Schedule timeout, stale detection, fallback.
+        """
         settings = self._settings
         if self._pending is not None:
             if now - self._pending.wall < settings.schedule_timeout:
                 return Output(None)
             pending, self._pending = self._pending, None
-            return self._command(pending.stamp, pending.state, self._schedule_until(pending.needs),
-                                 [self._late(pending.stamp, f"no schedule within {settings.schedule_timeout} s")])
+            return self._command(
+                pending.stamp, pending.state, self._schedule_until(pending.until),
+                [self._late(pending, f'not within {settings.schedule_timeout} s')])
         if self._last_clock is None:
             return Output(None)
         age = (now if clock is None else clock) - self._last_clock
         if age < settings.stale_periods * settings.control_period:
             return Output(None)
         self._last_stamp = None
-        velocity = self._last_velocity if age < settings.damping_periods * settings.control_period else None
+        fresh = age < settings.damping_periods * settings.control_period
+        velocity = self._last_velocity if fresh else None
         bounds = self._bounds(self._stale_normals(np.ones(len(self._feet), dtype=bool)))
-        tau = fallback_torque(settings.fallback, settings.damping, self._active.efforts, velocity, bounds)
-        problem = Problem(STALE, f"no valid joint state for {age:.3f} s: {settings.fallback} fallback",
-                          error=True, values={"age": age, "fallback": settings.fallback})
+        tau = fallback_torque(settings.fallback, settings.damping, self._active.efforts, velocity,
+                              bounds)
+        problem = Problem(STALE,
+                          f'no valid joint state for {age:.3f} s: {settings.fallback} fallback',
+                          error=True, values={'age': age, 'fallback': settings.fallback})
         return self._publish(tau, [problem])
 
     def _schedule_until(self, stamp: float) -> Schedule:
-        """The newest held schedule stamped ≤ ``stamp`` (older ones are dropped); when every held
-        one is newer (a scheduler whose stamps are not joint-state stamps), the newest held."""
+        """
+        Return the newest held schedule stamped ≤ ``stamp`` (older ones are dropped).
+
+        When every held one is newer (a scheduler whose stamps are not joint-state stamps), the
+        newest held.
+        """
         older = [i for i, (t, _) in enumerate(self._held) if t <= stamp]
         if older:
             self._active = self._held[older[-1]][1]
@@ -465,43 +572,63 @@ class SafeController:
         return self._active
 
     def _fresh_schedule(self, stamp: float, events: list[Event]) -> Schedule:
-        """Realtime: the newest held schedule, or the startup one when it is too old (``schedule stale``)."""
+        """
+        Realtime: the newest held schedule.
+
+        Or the startup one when it is too old (``schedule stale``).
+        """
         settings = self._settings
         newest = self._schedule_until(math.inf)
         age = stamp - self._held[-1][0] if self._held else 0.0
         if age <= settings.schedule_age_periods * settings.control_period:
             events.append(Cleared(SCHEDULE_STALE))
             return newest
-        events.append(Problem(SCHEDULE_STALE, f"newest schedule is {age:.3f} s older than the joint state: "
-                              "startup (no-push) schedule", values={"stamp": stamp, "age": age}))
+        events.append(
+            Problem(
+                SCHEDULE_STALE, f'newest schedule is {age:.3f} s older than the joint state: '
+                'startup (no-push) schedule', values={'stamp': stamp, 'age': age}))
         return self._startup
 
-    def _late(self, stamp: float, why: str) -> Problem:
-        return Problem(SCHEDULE_LATE, f"commanded the joint state of {stamp} with the newest schedule held: {why}",
-                       values={"stamp": stamp})
+    def _late(self, pending: _Pending, why: str) -> Problem:
+        """Return the problem of a joint state commanded without all its inputs."""
+        schedule, feet = self._missing(pending)
+        lacking = (['its schedule'] if schedule else []) + [f'the wrench of {f}' for f in feet]
+        return Problem(
+            SCHEDULE_LATE if schedule else WRENCH_LATE,
+            f'commanded the joint state of {pending.stamp} with the newest inputs held: '
+            f"{' and '.join(lacking)} did not arrive ({why})",
+            values={'stamp': pending.stamp, 'feet': ','.join(feet)})
 
     def _stale_normals(self, stale: np.ndarray) -> np.ndarray:
-        """Each foot's normal force for the clip: the measured one, or for a ``stale`` foot the
-        fraction ``stale_foot_load`` of its upright one (never more than its last valid one)."""
+        """
+        Each foot's normal force for the clip.
+
+        The measured one, or for a ``stale`` foot the fraction ``stale_foot_load`` of its upright
+        one (never more than its last valid one).
+        """
         assumed = self._settings.stale_foot_load * self._upright_normal
         return np.where(stale, np.fmin(assumed, self._normal), self._normal)
 
     def _bounds(self, normals: np.ndarray) -> np.ndarray:
         return foot_bounds(self._limit, self._levers, normals, self._settings.cop_margin)
 
-    def _command(self, stamp: float, state: np.ndarray, schedule: Schedule, events: list[Event]) -> Output:
+    def _command(self, stamp: float, state: np.ndarray, schedule: Schedule,
+                 events: list[Event]) -> Output:
         timeout = self._settings.foot_load_timeout * self._settings.control_period
-        with np.errstate(invalid="ignore"):
+        with np.errstate(invalid='ignore'):
             stale = ~(np.abs(stamp - self._wrench_stamp) <= timeout + 1e-9)
         normals = self._stale_normals(stale)
         if stale.any():
             feet = [f for f, s in zip(self._feet, stale) if s]
-            events.append(Problem(FOOT_STALE, f"no wrench of {', '.join(feet)} within {timeout} s of {stamp}: "
-                                  f"their joints clipped at normal force(s) {normals[stale].round(3).tolist()} N",
-                                  values={"stamp": stamp, "feet": ",".join(feet)}))
+            events.append(
+                Problem(
+                    FOOT_STALE, f"no wrench of {', '.join(feet)} within {timeout} s of {stamp}: "
+                    'their joints clipped at normal force(s) '
+                    f'{normals[stale].round(3).tolist()} N',
+                    values={'stamp': stamp, 'feet': ','.join(feet)}))
         else:
             events.append(Cleared(FOOT_STALE))
-        with np.errstate(all="ignore"):
+        with np.errstate(all='ignore'):
             tau = control_torque(schedule.gains, state, schedule.desired, self._bounds(normals),
                                  desired_effort=schedule.efforts)
         return self._publish(tau, events)
@@ -509,6 +636,6 @@ class SafeController:
     def _publish(self, tau: np.ndarray, events: list[Event]) -> Output:
         safe, finite = guard_torque(tau, self._limit)
         events.append(Cleared(TORQUE_NOT_FINITE) if finite else Problem(
-            TORQUE_NOT_FINITE, "commanded zero torque instead of a non-finite one", error=True,
-            values={"torque": np.asarray(tau).tolist()}))
+            TORQUE_NOT_FINITE, 'commanded zero torque instead of a non-finite one', error=True,
+            values={'torque': np.asarray(tau).tolist()}))
         return Output(safe[self._command_index], tuple(events))

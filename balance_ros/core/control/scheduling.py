@@ -1,4 +1,5 @@
-"""Gain scheduling (paper II-C): the table controller for the current or the last detected push.
+"""
+Gain scheduling (paper II-C): the table controller for the current or the last detected push.
 
 No push known: the impulse table at size 0 (at ``rest_height``, forward).  An impulse, while it
 runs and for ``impulse_hold`` seconds after it ended: the impulse table at its size, height and
@@ -11,53 +12,59 @@ carry the tables' recovery flags so a push in a region that does not recover can
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
-import numpy as np
-
-from balance_ros.core.errors import ConfigError, TableError
 from balance_ros.core.control.gain_table import GainTable
+from balance_ros.core.errors import ConfigError, TableError
 from balance_ros.core.io.interfaces import PushEstimate
 from balance_ros.core.model.contact_robot import ContactRobot
 from balance_ros.core.model.push import PushKind
-from balance_ros.core.settings import RobotSettings, require, setting
+from balance_ros.core.settings import NON_NEGATIVE, require, RobotSettings, setting
+import numpy as np
 
 
 @dataclass(frozen=True)
 class SchedulerSettings(RobotSettings):
-    """Parameters of the gain scheduler."""
+    """Parameters of the gain scheduler (the dynamic ones apply from the next estimate)."""
 
-    impulse_table: str = setting("gain_tables/sagittal_impulse.json",
-                                 "gain table of impulsive pushes, absolute or relative to the package share directory")
-    constant_table: str = setting("gain_tables/sagittal_constant.json",
-                                  "gain table of constant pushes, absolute or relative to the package share directory")
+    impulse_table: str = setting(
+        'gain_tables/sagittal_impulse.json',
+        'gain table of impulsive pushes, absolute or relative to the package share directory')
+    constant_table: str = setting(
+        'gain_tables/sagittal_constant.json',
+        'gain table of constant pushes, absolute or relative to the package share directory')
     impulse_hold: float = setting(
-        10.0, "after an impulse ends, keep its gains this long (s): the paper's 'last detected push'; long "
-              "enough for the slowest recovery in the tables (switching to the no-push gains mid-recovery "
-              "can topple a robot that the impulse gains would have brought back)")
+        10.0,
+        "after an impulse ends, keep its gains this long (s): the paper's 'last detected push'; "
+        'long enough for the slowest recovery in the tables (switching to the no-push gains '
+        'mid-recovery can topple a robot that the impulse gains would have brought back)',
+        NON_NEGATIVE, dynamic=True)
     running_table: str = setting(
-        "impulse", "table while a push runs and is not yet classified: 'impulse' (the impulse table at the "
-                   "force's 0.1 s impulse; the constant table is optimised to start from there) or 'constant' "
-                   "(the constant table at the current force: better for constant pushes, ruinous for impulses)")
+        'impulse',
+        "table while a push runs and is not yet classified: 'impulse' (the impulse table at the "
+        "running impulse's size: the larger of force x 0.1 s and the impulse so far) or "
+        "'constant' "
+        '(the constant table at the current force: better for constant pushes, ruinous for '
+        'impulses)',
+        dynamic=True)
     rest_height: float = setting(
-        1.4918, "height (m) whose size-0 impulse gains are used when no push is known (default: the sagittal "
-                "head, as the torque controller's startup gains)")
+        1.4918,
+        'height (m) whose size-0 impulse gains are used when no push is known (default: the '
+        "sagittal head, as the torque controller's startup gains)", NON_NEGATIVE, dynamic=True)
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        require(math.isfinite(self.impulse_hold) and self.impulse_hold >= 0, "impulse_hold", self.impulse_hold,
-                "must be a finite number >= 0")
-        require(self.running_table in ("constant", "impulse"), "running_table", self.running_table,
+        require(self.running_table in ('constant', 'impulse'), 'running_table', self.running_table,
                 "must be 'constant' or 'impulse'")
-        require(math.isfinite(self.rest_height) and self.rest_height >= 0, "rest_height", self.rest_height,
-                "must be a finite number >= 0")
 
 
 @dataclass(frozen=True)
 class Schedule:
-    """Gains K (nu × nx), desired state x_d (nx,) and desired efforts u_d (nu,) for a push (model
-    joint order), and how they were found."""
+    """
+    Gains K (nu × nx), desired state x_d (nx,) and desired efforts u_d (nu,).
+
+    For a push (model joint order), and how they were found.
+    """
 
     gains: np.ndarray
     desired: np.ndarray
@@ -87,25 +94,28 @@ class GainScheduler:
         self._tables = {PushKind.IMPULSE: impulse_table, PushKind.CONSTANT: constant_table}
         for kind, table in self._tables.items():
             if table.kind is not kind:
-                raise TableError(f"{table.path or '<gain table>'}: holds {table.kind.value} pushes, "
-                                 f"but it was given as the {kind.value} table")
+                raise TableError(
+                    f"{table.path or '<gain table>'}: holds {table.kind.value} pushes, "
+                    f'but it was given as the {kind.value} table')
             table.check_model(model)
             if table.states != model.state_names:
-                raise TableError(f"{table.path or '<gain table>'}: state order {table.states} differs from "
-                                 f"the model's {model.state_names}")
-        require(sorted(settings.joints) == sorted(model.joint_names), "joints", settings.joints,
+                raise TableError(
+                    f"{table.path or '<gain table>'}: state order {table.states} differs from "
+                    f"the model's {model.state_names}")
+        require(sorted(settings.joints) == sorted(model.joint_names), 'joints', settings.joints,
                 f"must name each joint of the model once ({', '.join(model.joint_names)})")
         self._order = np.array([model.joint_names.index(j) for j in settings.joints])
         self._stamp: float | None = None
         self.out_of_order = False
         """Whether the last estimate was older than the one before it."""
-        self._ended: tuple[float, float] | None = None  # (onset, first stamp seen ended) of the kept impulse
+        self._ended: tuple[
+            float, float] | None = None  # (onset, first stamp seen ended) of the kept impulse
 
     @property
     def state_names(self) -> tuple[str, ...]:
         """State names in command order: each joint's position, then each joint's velocity."""
         joints = self.settings.joints
-        return tuple(f"{j}.position" for j in joints) + tuple(f"{j}.velocity" for j in joints)
+        return tuple(f'{j}.position' for j in joints) + tuple(f'{j}.velocity' for j in joints)
 
     def in_command_order(self, schedule: Schedule) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """K (efforts × states), x_d and u_d permuted from model order to the ``joints`` order."""
@@ -114,19 +124,21 @@ class GainScheduler:
         return (schedule.gains[np.ix_(self._order, states)], schedule.desired[states],
                 schedule.efforts[self._order])
 
-    def rest(self, reason: str = "no push") -> Schedule:
-        """The no-push schedule: the impulse table at size 0."""
+    def rest(self, reason: str = 'no push') -> Schedule:
+        """Return the no-push schedule: the impulse table at size 0."""
         return self._lookup(PushKind.IMPULSE, 0.0, self.settings.rest_height, 0.0, reason)
 
     def schedule(self, estimate: PushEstimate) -> Schedule:
-        """The schedule for an estimate, taken in arrival order.
+        """
+        Return the schedule for an estimate, taken in arrival order.
 
         Raises ConfigError for a stamp that is no time (< 0 s or beyond 2³¹ s).  An estimate older
         than the previous one is still scheduled (``out_of_order`` tells); time going back
         restarts an impulse hold.
         """
         if not 0 <= estimate.stamp < 2**31:
-            raise ConfigError(f"estimate stamp {estimate.stamp} s is not a time between 0 and 2^31 s")
+            raise ConfigError(
+                f'estimate stamp {estimate.stamp} s is not a time between 0 and 2^31 s')
         self.out_of_order = self._stamp is not None and estimate.stamp < self._stamp
         self._stamp = estimate.stamp
         if estimate.kind is None:
@@ -134,25 +146,28 @@ class GainScheduler:
             return self.rest()
         if estimate.kind is PushKind.CONSTANT:
             self._ended = None
-            return self._at(PushKind.CONSTANT, estimate, "constant push")
+            return self._at(PushKind.CONSTANT, estimate, 'constant push')
         if estimate.force > 0:
             self._ended = None
-            if self.settings.running_table == "constant":
-                return self._lookup(PushKind.CONSTANT, estimate.force, estimate.height, estimate.direction,
-                                    "push running (not yet classified): constant table at its force")
-            return self._at(PushKind.IMPULSE, estimate, "impulse running")
+            if self.settings.running_table == 'constant':
+                return self._lookup(
+                    PushKind.CONSTANT, estimate.force, estimate.height, estimate.direction,
+                    'push running (not yet classified): constant table at its force')
+            return self._at(PushKind.IMPULSE, estimate, 'impulse running')
         onset = estimate.stamp - estimate.elapsed
-        if self._ended is None or abs(self._ended[0] - onset) > 1e-6 or estimate.stamp < self._ended[1]:
+        if self._ended is None or abs(self._ended[0] -
+                                      onset) > 1e-6 or estimate.stamp < self._ended[1]:
             self._ended = (onset, estimate.stamp)
         left = self.settings.impulse_hold - (estimate.stamp - self._ended[1])
         if left <= 0:
-            return self.rest("impulse hold expired")
-        return self._at(PushKind.IMPULSE, estimate, f"last impulse held ({left:.2f} s left)")
+            return self.rest('impulse hold expired')
+        return self._at(PushKind.IMPULSE, estimate, f'last impulse held ({left:.2f} s left)')
 
     def _at(self, kind: PushKind, estimate: PushEstimate, reason: str) -> Schedule:
         return self._lookup(kind, estimate.size, estimate.height, estimate.direction, reason)
 
-    def _lookup(self, kind: PushKind, size: float, height: float, direction: float, reason: str) -> Schedule:
+    def _lookup(self, kind: PushKind, size: float, height: float, direction: float,
+                reason: str) -> Schedule:
         found = self._tables[kind].lookup(size, height, direction)
-        return Schedule(found.gains, found.desired, found.u_desired, kind, size, height, direction, found.clamped,
-                        found.recovered_paper, found.recovered_physical, reason)
+        return Schedule(found.gains, found.desired, found.u_desired, kind, size, height, direction,
+                        found.clamped, found.recovered_paper, found.recovered_physical, reason)

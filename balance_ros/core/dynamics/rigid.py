@@ -1,4 +1,5 @@
-"""Numerical dynamics through Pinocchio: forward dynamics, ground reaction, integration.
+"""
+Numerical dynamics through Pinocchio: forward dynamics, ground reaction, integration.
 
 This is the simulator's physics.  The optimiser uses :mod:`balance_ros.core.dynamics.symbolic`, a
 CasADi transcription of the same Pinocchio model that tests check against this module.
@@ -8,15 +9,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from balance_ros.core.model.robot import FootLimits, PushPoint, RobotModel
 import numpy as np
 import pinocchio as pin
-
-from balance_ros.core.model.robot import FootLimits, PushPoint, RobotModel
 
 
 @dataclass(frozen=True)
 class GroundReaction:
-    """The wrench the ground exerts on the robot through the massless foot.
+    """
+    The wrench the ground exerts on the robot through the massless foot.
 
     ``force`` and ``moment`` are in the world frame, the moment about the sole origin
     (the ankle's projection on the ground).  ``cop`` is the centre of pressure (x, y).
@@ -27,7 +28,7 @@ class GroundReaction:
 
     @property
     def normal(self) -> float:
-        """Normal force (N), positive when the ground pushes up."""
+        """Return normal force (N), positive when the ground pushes up."""
         return float(self.force[2])
 
     @property
@@ -62,7 +63,8 @@ class Dynamics:
             j for j in range(1, model.pin_model.njoints) if model.pin_model.parents[j] == 0
         ]
 
-    def _external_forces(self, q: np.ndarray, force_world: np.ndarray, point: PushPoint | None) -> list:
+    def _external_forces(self, q: np.ndarray, force_world: np.ndarray,
+                         point: PushPoint | None) -> list:
         fext = [pin.Force.Zero() for _ in range(self.model.pin_model.njoints)]
         if point is not None and np.any(force_world):
             pin.forwardKinematics(self.model.pin_model, self._data, q)
@@ -83,7 +85,7 @@ class Dynamics:
         self, q: np.ndarray, v: np.ndarray, a: np.ndarray,
         force_world: np.ndarray, point: PushPoint | None,
     ) -> GroundReaction:
-        """The ground's wrench on the robot for a given motion (inverse dynamics)."""
+        """Return the ground's wrench on the robot for a given motion (inverse dynamics)."""
         fext = self._external_forces(q, force_world, point)
         pin.rnea(self.model.pin_model, self._data, q, v, a, fext)
         pin.forwardKinematics(self.model.pin_model, self._data, q)  # rnea leaves oMi stale
@@ -95,7 +97,8 @@ class Dynamics:
             moment += world.angular
         return GroundReaction(force, moment)
 
-    def static_torque(self, q: np.ndarray, force_world: np.ndarray, point: PushPoint | None) -> np.ndarray:
+    def static_torque(self, q: np.ndarray, force_world: np.ndarray,
+                      point: PushPoint | None) -> np.ndarray:
         """Torques that hold posture ``q`` still against gravity and the push."""
         fext = self._external_forces(q, force_world, point)
         zero = np.zeros(self.model.nq)
@@ -113,7 +116,7 @@ class Dynamics:
         return np.concatenate([q + dt * v_next, v_next]), a
 
     def energy(self, x: np.ndarray) -> float:
-        """Kinetic plus gravitational potential energy (J)."""
+        """Kinetic plus gravitational potential energy, in J."""
         n = self.model.nq
         q, v = x[:n], x[n:]
         kinetic = pin.computeKineticEnergy(self.model.pin_model, self._data, q, v)

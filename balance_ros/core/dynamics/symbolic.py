@@ -1,4 +1,5 @@
-"""CasADi transcription of a Pinocchio model's rigid-body dynamics.
+"""
+CasADi transcription of a Pinocchio model's rigid-body dynamics.
 
 Recursive Newton-Euler in Pinocchio's conventions (spatial vectors linear-first, joint
 frames from ``model.jointPlacements``, inertias from ``model.inertias``), built as CasADi
@@ -11,12 +12,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+from balance_ros.core.errors import ModelError
+from balance_ros.core.model.robot import GRAVITY, RobotModel
 import casadi as ca
 import numpy as np
 import pinocchio as pin
-
-from balance_ros.core.errors import ModelError
-from balance_ros.core.model.robot import GRAVITY, RobotModel
 
 
 @dataclass(frozen=True)
@@ -50,7 +50,7 @@ def _joints(pm: pin.Model, label: str) -> list[_Joint]:
         elif np.linalg.norm(linear) > 0.5 and np.linalg.norm(angular) < 1e-12:
             axis, revolute = linear, False
         else:
-            raise ModelError(f"{label}: joint {pm.names[j]} is neither revolute nor prismatic")
+            raise ModelError(f'{label}: joint {pm.names[j]} is neither revolute nor prismatic')
         placement = pm.jointPlacements[j]
         inertia = pm.inertias[j]
         joints.append(
@@ -70,7 +70,8 @@ def _joints(pm: pin.Model, label: str) -> list[_Joint]:
 
 
 class SymbolicModel:
-    """Symbolic inverse and forward dynamics, ground reaction and push forces of a model.
+    """
+    Symbolic inverse and forward dynamics, ground reaction and push forces of a model.
 
     ``model`` is a :class:`RobotModel` or a contact robot (anything with a ``pin_model`` of
     one-degree-of-freedom joints); joint armatures are part of the mass matrix.
@@ -80,7 +81,8 @@ class SymbolicModel:
         self.model = model
         pm = model.pin_model
         if pm.nq != pm.nv or pm.nq != pm.njoints - 1:
-            raise ModelError(f"{pm.name}: the CasADi transcription needs one-degree-of-freedom joints only")
+            raise ModelError(
+                f'{pm.name}: the CasADi transcription needs one-degree-of-freedom joints only')
         self._joints = _joints(pm, pm.name)
         self.nq = pm.nq
         self._armature = np.array(pm.armature, dtype=float)
@@ -117,7 +119,8 @@ class SymbolicModel:
             rotations.append(rot if joint.parent == 0 else rotations[joint.parent - 1] @ rot)
         return rotations
 
-    def push_wrench(self, q: ca.SX, force_world: ca.SX, joint_id: int, local_point: ca.SX | np.ndarray) -> ca.SX:
+    def push_wrench(self, q: ca.SX, force_world: ca.SX, joint_id: int,
+                    local_point: ca.SX | np.ndarray) -> ca.SX:
         """Spatial force (linear, angular) in the joint frame of a world force at a body point."""
         rotation = self.world_rotations(q)[joint_id - 1]
         linear = rotation.T @ force_world
@@ -184,8 +187,11 @@ class SymbolicModel:
     def mass_and_bias(
         self, q: ca.SX, v: ca.SX, fext: dict[int, ca.SX] | None = None,
     ) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
-        """Mass matrix M (nq × nq, armature included), bias b (gravity, Coriolis, external forces),
-        and the root wrench's bias (6,) and its map from accelerations (6 × nq)."""
+        """
+        Mass matrix M (nq × nq, armature included), bias b (gravity, Coriolis, external forces).
+
+        And the root wrench's bias (6,) and its map from accelerations (6 × nq).
+        """
         bias, root_bias = self.rnea(q, v, ca.SX.zeros(self.nq), True, fext)
         columns, root_columns = [], []
         zero = ca.SX.zeros(self.nq)
@@ -198,7 +204,8 @@ class SymbolicModel:
         mass = ca.horzcat(*columns) + ca.diag(ca.DM(self._armature))
         return mass, bias, root_bias, ca.horzcat(*root_columns)
 
-    def forward(self, q: ca.SX, v: ca.SX, tau: ca.SX, fext: dict[int, ca.SX] | None = None) -> tuple[ca.SX, ca.SX]:
+    def forward(self, q: ca.SX, v: ca.SX, tau: ca.SX,
+                fext: dict[int, ca.SX] | None = None) -> tuple[ca.SX, ca.SX]:
         """Joint accelerations and the ground's root wrench under torques and external forces."""
         mass, bias, root_bias, root_map = self.mass_and_bias(q, v, fext)
         accel = ca.solve(mass, tau - bias)
@@ -210,7 +217,8 @@ def _act_inv_motion(rot: ca.SX, trans: ca.SX, m: tuple[ca.SX, ca.SX]) -> tuple[c
     return rot.T @ (lin - ca.cross(trans, ang)), rot.T @ ang
 
 
-def _act_force(rot: ca.SX, trans: ca.SX, f: list[ca.SX] | tuple[ca.SX, ca.SX]) -> tuple[ca.SX, ca.SX]:
+def _act_force(rot: ca.SX, trans: ca.SX,
+               f: list[ca.SX] | tuple[ca.SX, ca.SX]) -> tuple[ca.SX, ca.SX]:
     lin = rot @ f[0]
     return lin, rot @ f[1] + ca.cross(trans, lin)
 
@@ -227,4 +235,3 @@ def _inertia_times(joint: _Joint, m: tuple[ca.SX, ca.SX]) -> tuple[ca.SX, ca.SX]
     com = ca.SX(joint.com)
     lin = joint.mass * (m[0] - ca.cross(com, m[1]))
     return lin, ca.SX(joint.inertia) @ m[1] + ca.cross(com, lin)
-

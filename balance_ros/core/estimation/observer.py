@@ -1,4 +1,5 @@
-"""Push estimation from joint states and the feet's force/torque sensors (no ground truth).
+"""
+Push estimation from joint states and the feet's force/torque sensors (no ground truth).
 
 The robot stands on its feet (a :class:`ContactRobot`); each sample is the controlled joints'
 state and efforts and every foot's wrench (its sensor frame, about the sole centre).  The full
@@ -16,11 +17,19 @@ Two momentum observers then run side by side at the sensor rate:
   through its frame Jacobian J_c, so the part the efforts, springs, feet, Coriolis and gravity do
   not explain is the push's generalized force τ_ext = J_pᵀ F.
 
-Both accumulate the unexplained momentum change S(t) (for the force, S is the push's impulse
-so far) and filter its rate to residuals with the same first-order lag (``observer_gain``),
-so the force and τ_ext stay consistent during transients.  The push height is the point of
-the push chain whose J_pᵀ F best matches τ_ext in least squares over the samples of the
-current push (closed form per body, since J_pᵀ F is affine in the height along a body).
+The linear one is a Kalman filter (:class:`_LinearFilter`): its state is m·c, the momentum and
+the push force (a random walk of intensity ``force_drift``), its readings m·c(q) and m v_com(q, v)
+with the covariance of the joint readings' noise (``position_noise_*``, ``velocity_noise_*``)
+through the com Jacobian; the positions carry the momentum far better than noisy velocities do.
+With exact readings (the defaults) it reads the momentum alone and trusts it.  S(t), the
+unexplained change of its momentum, is the push's impulse so far.  The generalized one filters
+its residual rate with a first-order lag (``observer_gain``), and the height fit takes the rate
+of S through that same lag, so that the force and τ_ext stay consistent during transients.  The
+push height is the point of the push chain whose J_pᵀ F best matches τ_ext in least squares over
+the samples of the current push (closed form per body, since J_pᵀ F is affine in the height
+along a body).  While no push runs, the residuals' offsets (sensor bias, model error) and the
+force's rms are learnt (``tare_time``); the offsets are subtracted, and the thresholds rise with
+the rms (``onset_sigmas``).
 Pushes are classified with onset/release hysteresis: one that ends within
 ``impulse_max_duration`` of its onset is an impulse, sized by its integrated impulse; a longer
 one is a constant push, sized by its current force.  The direction is that of the horizontal
@@ -40,24 +49,24 @@ physics (the lateral model) the quadrature is exact, feet landing and lifting in
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
 from collections.abc import Sequence
+from dataclasses import dataclass, replace
+import math
 from typing import Any
 
+from balance_ros.core.control.safety import match_joint_state
+from balance_ros.core.dynamics.contact import ContactDynamics, ContactState
+from balance_ros.core.dynamics.profile import RobotProfile
+from balance_ros.core.errors import ConfigError
+from balance_ros.core.io.interfaces import check_time, PushEstimate
+from balance_ros.core.model.contact_robot import ContactRobot, Phase
+from balance_ros.core.model.joints import name_indices
+from balance_ros.core.model.push import IMPULSE_DURATION, PushKind
+from balance_ros.core.model.robot import GRAVITY
+from balance_ros.core.optimization.constrained_lqr import motion_basis
+from balance_ros.core.settings import NON_NEGATIVE, POSITIVE, require, RobotSettings, setting
 import numpy as np
 import pinocchio as pin
-
-from balance_ros.core.errors import ConfigError
-from balance_ros.core.dynamics.contact import ContactDynamics, ContactState
-from balance_ros.core.io.interfaces import PushEstimate
-from balance_ros.core.model.contact_robot import ContactRobot, Phase
-from balance_ros.core.model.robot import GRAVITY
-from balance_ros.core.model.push import IMPULSE_DURATION, PushKind
-from balance_ros.core.model.joints import name_indices
-from balance_ros.core.control.safety import match_joint_state
-from balance_ros.core.optimization.constrained_lqr import motion_basis
-from balance_ros.core.settings import RobotSettings, positive, require, setting
 
 STAMP_RESOLUTION = 1e-9
 """Stamps are whole nanoseconds: durations compare with this tolerance, so that float rounding of
@@ -68,67 +77,163 @@ WRENCH_SIZE = 6
 
 @dataclass(frozen=True)
 class EstimatorSettings(RobotSettings):
-    """Parameters of the push estimator."""
+    """Parameters of the push estimator (the dynamic ones apply from the next sample)."""
 
     observer_gain: float = setting(
-        200.0, "bandwidth K_o (1/s) of the momentum observers: residuals follow the push with time constant 1/K_o")
-    onset_threshold: float = setting(5.0, "estimated push force (N) at which a push starts")
+        200.0,
+        'bandwidth K_o (1/s) of the generalized momentum observer: its residual follows the push '
+        'with time constant 1/K_o', POSITIVE)
+    force_drift: float = setting(
+        30.0,
+        "how fast (N/sqrt(s), a random walk's intensity) the linear momentum filter lets the push "
+        'force change: higher follows pushes faster and passes more sensor noise; it matters only '
+        'with sensor noise',
+        POSITIVE)
+    position_noise_revolute: float = setting(
+        0.0, "std (rad) of the noise of a revolute joint's position reading (0: exact readings)",
+        NON_NEGATIVE)
+    position_noise_prismatic: float = setting(
+        0.0, "std (m) of the noise of a prismatic joint's position reading (0: exact readings)",
+        NON_NEGATIVE)
+    velocity_noise_revolute: float = setting(
+        0.0, "std (rad/s) of the noise of a revolute joint's velocity reading (0: exact readings)",
+        NON_NEGATIVE)
+    velocity_noise_prismatic: float = setting(
+        0.0, "std (m/s) of the noise of a prismatic joint's velocity reading (0: exact readings)",
+        NON_NEGATIVE)
+    tare_time: float = setting(
+        5.0,
+        "time constant (s) with which the residuals' offset (F/T bias, model error) is learnt "
+        'while no push runs and subtracted (a plain mean over the first tare_time after a start)',
+        POSITIVE)
+    onset_sigmas: float = setting(
+        4.0,
+        'the onset and release thresholds rise, in proportion, so that a push starts only above '
+        'this many times the rms of the estimated force while no push runs (its measured noise; '
+        '0: off; with exact readings the rms is 0)', NON_NEGATIVE, dynamic=True)
+    onset_threshold: float = setting(5.0, 'estimated push force (N) at which a push starts',
+                                     POSITIVE, dynamic=True)
     release_threshold: float = setting(
-        2.5, "estimated push force (N) below which a push ends (at most onset_threshold)")
+        2.5, 'estimated push force (N) below which a push ends (at most onset_threshold)',
+        POSITIVE, dynamic=True)
     impulse_max_duration: float = setting(
-        0.15, "a push that ends within this time (s) of its onset is an impulse, a longer one is constant")
+        0.15,
+        'a push that ends within this time (s) of its onset is an impulse, a longer one is '
+        'constant',
+        POSITIVE, dynamic=True)
     max_gap: float = setting(
-        0.1, "longest time (s) between two updates; after a longer gap (or a jump back in time) the observers restart")
+        0.1,
+        'longest time (s) between two updates; after a longer gap (or a jump back in time) the '
+        'observers restart (at least control_period)', POSITIVE, dynamic=True)
     wrench_window: float = setting(
-        0.001, "the foot wrenches are readings averaged over this time (s) before their stamp: the "
-               "simulator's physics_dt (its readings are its last physics step); 0 for instantaneous sensors")
+        0.001,
+        'the foot wrenches are readings averaged over this time (s) before their stamp: the '
+        "simulator's physics_dt (its readings are its last physics step); 0 for instantaneous "
+        'sensors (at most control_period)', NON_NEGATIVE)
     contact_threshold: float = setting(
-        5.0, "a foot is on the ground while its measured normal force (N) is above this; the base is placed "
-             "on such a foot (the push contact if it is down)")
+        5.0,
+        'a foot is on the ground while its measured normal force (N) is above this; the base is '
+        'placed on such a foot (the push contact if it is down)', POSITIVE)
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        for name in ("observer_gain", "onset_threshold", "release_threshold", "impulse_max_duration", "max_gap",
-                     "contact_threshold"):
-            positive(name, getattr(self, name))
-        require(self.release_threshold <= self.onset_threshold, "release_threshold", self.release_threshold,
-                f"must be at most onset_threshold ({self.onset_threshold})")
-        require(self.max_gap >= self.control_period, "max_gap", self.max_gap,
-                f"must be at least control_period ({self.control_period})")
-        require(isinstance(self.wrench_window, (int, float)) and 0.0 <= self.wrench_window <= self.control_period,
-                "wrench_window", self.wrench_window, f"must be between 0 and control_period ({self.control_period})")
+        require(self.release_threshold <= self.onset_threshold, 'release_threshold',
+                self.release_threshold,
+                f'must be at most onset_threshold ({self.onset_threshold})')
+        require(self.max_gap >= self.control_period, 'max_gap', self.max_gap,
+                f'must be at least control_period ({self.control_period})')
+        require(self.wrench_window <= self.control_period, 'wrench_window', self.wrench_window,
+                f'must be at most control_period ({self.control_period})')
+
+
+NOISY_OBSERVER_GAIN = 20.0
+"""observer_gain (1/s) for noisy joint readings: at the realistic profile's 0.02 rad/s velocity
+noise 200/s passes 75–84 N or N·m rms of noise into τ_ext's base and ankle rows at rest (the
+heights wander by decimetres), 20/s 12–14."""
+NOISY_FORCE_DRIFT = 10.0
+"""force_drift (N/√s) for noisy joint readings: under the realistic profile the force's rms at rest
+is 1.0 N with it, 2.4 N at 30 (the onset rises with it: none of the 6–20 N pushes of the shipped
+constant_series is then seen)."""
+NOISY_IMPULSE_MAX_DURATION = 0.25
+"""impulse_max_duration (s) for noisy joint readings: the filtered force falls below the release
+threshold 90–100 ms after a 0.1 s impulse ended (under the realistic profile), 0.16–0.18 s after
+its onset was detected; at 0.15 s every impulse of the shipped bags was taken for a constant push
+as it ended, and forgotten."""
+
+
+def sensor_settings(settings: EstimatorSettings, profile: RobotProfile) -> EstimatorSettings:
+    """
+    Return ``settings`` for the joint readings of a robot profile.
+
+    Its encoder noise and quantisation (std √(noise² + resolution²/12)) and velocity noise, and for
+    noisy readings NOISY_OBSERVER_GAIN, NOISY_FORCE_DRIFT and NOISY_IMPULSE_MAX_DURATION. Unchanged
+    for exact readings.
+    """
+    figures = {
+        f'{figure}_{kind}': getattr(profile, f'{figure}_{kind}')
+        for figure in ('position_noise', 'velocity_noise')
+        for kind in ('revolute', 'prismatic')
+    }
+    for kind in ('revolute', 'prismatic'):
+        figures[f'position_noise_{kind}'] = math.hypot(
+            figures[f'position_noise_{kind}'],
+            getattr(profile, f'encoder_resolution_{kind}') / math.sqrt(12))
+    if not any(figures.values()):
+        return settings
+    return replace(settings, observer_gain=NOISY_OBSERVER_GAIN, force_drift=NOISY_FORCE_DRIFT,
+                   impulse_max_duration=NOISY_IMPULSE_MAX_DURATION, **figures)
+
+
+MAX_MAGNITUDE = 1e150
+"""Largest sample value (any unit) the estimator takes: the observers multiply two sample values at
+most (M v, C(q, v)ᵀ v), so below this nothing overflows; 1e308 velocities or efforts turned the
+observers' state to nan for good.  No sensor reads anything near it."""
 
 
 def finite_vector(name: str, values: Any, size: int) -> np.ndarray:
-    """``values`` as a float vector of ``size`` finite entries, else ConfigError naming it."""
+    """
+    ``values`` as a float vector of ``size`` finite entries within ±MAX_MAGNITUDE.
+
+    Else ConfigError naming it.
+    """
     try:
         array = np.asarray(values, dtype=float).ravel()
     except (TypeError, ValueError) as exc:
-        raise ConfigError(f"{name} is not a list of numbers ({exc})") from exc
+        raise ConfigError(f'{name} is not a list of numbers ({exc})') from exc
     if array.size != size:
-        raise ConfigError(f"{name} has {array.size} values, expected {size}")
+        raise ConfigError(f'{name} has {array.size} values, expected {size}')
     if not np.all(np.isfinite(array)):
-        raise ConfigError(f"{name} is not finite: {array.tolist()}")
+        raise ConfigError(f'{name} is not finite: {array.tolist()}')
+    if np.any(np.abs(array) > MAX_MAGNITUDE):
+        raise ConfigError(
+            f'{name} has values beyond ±{MAX_MAGNITUDE:g}, which overflow the observers: '
+            f'{array.tolist()}')
     return array
 
 
 def joint_state_arrays(
     names: Sequence[str], position: Any, velocity: Any, effort: Any, joints: Sequence[str],
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Positions, velocities and efforts of ``joints`` (in that order) from a joint state.
+    """
+    Positions, velocities and efforts of ``joints`` (in that order) from a joint state.
 
     Names are matched like the controller's (:func:`safety.match_joint_state`: each joint once,
     no others); the efforts must be as many as the names and finite.  ConfigError otherwise.
     """
     q, v = match_joint_state(names, position, velocity, joints)
-    tau = finite_vector("joint state effort", effort, len(names))[name_indices(names, joints, "joint state")]
+    tau = finite_vector('joint state effort', effort,
+                        len(names))[name_indices(names, joints, 'joint state')]
     return q, v, tau
 
 
 @dataclass(frozen=True)
 class _Segment:
-    """The part of the push chain one body covers: heights [low, high] and the affine
-    body point local(h) = origin + (h − low) · slope in the body's joint frame."""
+    """
+    The part of the push chain one body covers.
+
+    Heights [low, high] and the affine body point local(h) = origin + (h − low) · slope in the
+    body's joint frame.
+    """
 
     joint_id: int
     low: float
@@ -138,7 +243,7 @@ class _Segment:
 
 
 def _chain_segments(robot: ContactRobot) -> tuple[_Segment, ...]:
-    """The bodies of the push chain, each with the upright heights it covers."""
+    """Return the bodies of the push chain, each with the upright heights it covers."""
     segments = []
     for joint_id, low, high in robot.push_segments():
         # two interior points fix the affine map (the ends may belong to the neighbouring bodies)
@@ -150,7 +255,8 @@ def _chain_segments(robot: ContactRobot) -> tuple[_Segment, ...]:
 
 
 class _HeightFit:
-    """Least-squares push height over samples: min_h Σ |J_p(h, q_k)ᵀ F_k − τ_ext,k|².
+    """
+    Least-squares push height over samples: min_h Σ |J_p(h, q_k)ᵀ F_k − τ_ext,k|².
 
     On each body J_pᵀ F = a + b h, so the normal equations per body are three sums.
     """
@@ -166,7 +272,11 @@ class _HeightFit:
         self._sums = np.zeros((len(self._segments), 3))
 
     def add(self, q: np.ndarray, force: np.ndarray, tau_ext: np.ndarray) -> None:
-        """Add one sample: the push force (world) and generalized force (nv,) at configuration q (nq,)."""
+        """
+        Add one sample: the push force (world) and generalized force (nv,).
+
+        At configuration q (nq,).
+        """
         pm = self._robot.pin_model
         pin.computeJointJacobians(pm, self._data, q)
         for i, seg in enumerate(self._segments):
@@ -174,12 +284,16 @@ class _HeightFit:
             rotation = self._data.oMi[seg.joint_id].rotation
             # point velocity = v_o + ω × r  =>  J_pᵀ F = J_vᵀ F + J_ωᵀ (r × F), r affine in h
             b = jac[3:].T @ (pin.skew(rotation @ seg.slope) @ force)
-            a = jac[:3].T @ force + jac[3:].T @ (pin.skew(rotation @ seg.origin) @ force) - seg.low * b
+            a = jac[:3].T @ force + jac[3:].T @ (
+                pin.skew(rotation @ seg.origin) @ force) - seg.low * b
             err = tau_ext - a
-            self._sums[i] += (b @ b, b @ err, err @ err)
+            sums = np.array([b @ b, b @ err, err @ err])
+            if np.all(np.isfinite(
+                    sums)):  # a sample too large to square tells nothing about the height
+                self._sums[i] += sums
 
     def height(self) -> float | None:
-        """The best height over the samples so far; None when they carry no information."""
+        """Return the best height over the samples so far; None when they carry no information."""
         best, best_residual = None, math.inf
         for seg, (bb, be, ee) in zip(self._segments, self._sums):
             if bb <= 1e-12:
@@ -193,9 +307,13 @@ class _HeightFit:
 
 @dataclass(frozen=True)
 class Reconstruction:
-    """The full state of a sample: configuration (nq,), velocity (nv,), the feet on the ground
-    (bolted, or loaded), the foot the base was placed on, and the feet's ground force (3,, world)
-    and generalized force Σ J_cᵀ w (nv,)."""
+    """
+    The full state of a sample.
+
+    Configuration (nq,), velocity (nv,), the feet on the ground (bolted, or loaded), the foot the
+    base was placed on, and the feet's ground force (3,, world) and generalized force Σ J_cᵀ w
+    (nv,).
+    """
 
     q: np.ndarray
     v: np.ndarray
@@ -216,13 +334,18 @@ class _Reconstructor:
         self._data = robot.pin_model.createData()
 
     def __call__(self, q: np.ndarray, v: np.ndarray, wrenches: np.ndarray) -> Reconstruction:
-        """``q``, ``v`` (nu,) of the controlled joints, ``wrenches`` (n_feet × 6) in contact order."""
+        """
+        ``q``, ``v`` (nu,) of the controlled joints.
+
+        ``wrenches`` (n_feet × 6) in contact order.
+        """
         robot = self._robot
         names = [c.name for c in robot.contacts]
         phase = frozenset(c.name for c, w in zip(robot.contacts, wrenches)
                           if not c.spec.unilateral or w[2] > self._threshold)
         push_contact = robot.spec.push_contact
-        reference = push_contact if push_contact in phase or not phase else next(n for n in names if n in phase)
+        reference = push_contact if push_contact in phase or not phase else next(n for n in names
+                                                                                 if n in phase)
         q_full = self._dynamics.configuration_on(q, reference, self._anchors[reference])
         v_full = self._dynamics.velocity_on(q_full, v, reference)
         pm, data = robot.pin_model, self._data
@@ -242,32 +365,106 @@ class _Previous:
     stamp: float
     state: Reconstruction
     effort: np.ndarray
-    linear: np.ndarray
     general: np.ndarray
     rest: np.ndarray
 
 
-class _Observers:
-    """The linear and generalized momentum observers (see the module docstring)."""
+class _LinearFilter:
+    """
+    Kalman filter of the linear momentum.
 
-    def __init__(self, robot: ContactRobot, gain: float, window: float) -> None:
+    State m·c (com, kg·m), p = m·ċ (N·s) and the push force F (N), 3 axes each (9,); F is a random
+    walk of intensity ``drift``. Over a period m·c and p move under the feet's force and gravity
+    (their quadrature, given as the period's impulse and the double integral ∫(dt − t) f dt) and F;
+    the readings are m·c(q) and p(q, v) with the covariance of the joint noise through the com
+    Jacobian.
+    """
+
+    def __init__(self, drift: float) -> None:
+        self._drift = drift
+        self.restart()
+
+    def restart(self) -> None:
+        """Forget the history: :meth:`start` begins anew."""
+        self.state: np.ndarray | None = None
+        self._covariance = np.zeros((9, 9))
+
+    def start(self, reading: np.ndarray, noise: tuple[np.ndarray, np.ndarray]) -> None:
+        """
+        Start at a ``reading`` (6,: m·c, p) of covariance ``noise`` (3 × 3 each).
+
+        With no push.
+        """
+        self.state = np.concatenate([reading, np.zeros(3)])
+        self._covariance = np.zeros((9, 9))
+        self._covariance[:3, :3], self._covariance[3:6, 3:6] = noise
+
+    def update(self, dt: float, impulse: np.ndarray, moment: np.ndarray, reading: np.ndarray,
+               noise: tuple[np.ndarray, np.ndarray]) -> None:
+        """
+        Advance by ``dt`` with the known impulse (3,) and double integral (3,).
+
+        Of the feet's force and gravity, then take a ``reading`` (6,: m·c, p) of covariance
+        ``noise`` (3 × 3 each).
+        """
+        measured = np.zeros((6, 6))
+        measured[:3, :3], measured[3:, 3:] = noise
+        eye = np.eye(3)
+        transition = np.block([[eye, dt * eye, 0.5 * dt * dt * eye], [0 * eye, eye, dt * eye],
+                               [0 * eye, 0 * eye, eye]])
+        walk = self._drift**2 * np.array([[dt**5 / 20, dt**4 / 8, dt**3 / 6],
+                                          [dt**4 / 8, dt**3 / 3, dt**2 / 2],
+                                          [dt**3 / 6, dt**2 / 2, dt]])
+        state = transition @ self.state + np.concatenate([moment, impulse, np.zeros(3)])
+        predicted = transition @ self._covariance @ transition.T + np.kron(walk, eye)
+        # exact positions say nothing the momentum does not (and their quadrature is the coarser
+        # one)
+        rows = slice(0 if np.any(noise[0]) else 3, 6)
+        gain = np.linalg.solve(predicted[rows, rows] + measured[rows, rows], predicted[rows]).T
+        self.state = state + gain @ (reading[rows] - state[rows])
+        updated = predicted - gain @ predicted[rows]
+        self._covariance = 0.5 * (updated + updated.T)
+
+
+class _Observers:
+    """
+    The linear momentum filter.
+
+    And the generalized momentum observer (see the module docstring).
+    """
+
+    def __init__(self, robot: ContactRobot, settings: EstimatorSettings) -> None:
         self._robot = robot
         self._dynamics = ContactDynamics(robot)
         self._data = robot.pin_model.createData()
-        self._gain = gain
-        self._window = window
+        self._gain = settings.observer_gain
+        self._window = settings.wrench_window
         self._gravity = np.array([0.0, 0.0, -robot.total_mass * GRAVITY])
+        self._linear = _LinearFilter(settings.force_drift)
+        prismatic = robot.prismatic
+        self._joint_noise = tuple(
+            np.where(prismatic, getattr(settings, f'{figure}_prismatic'),
+                     getattr(settings, f'{figure}_revolute'))**2
+            for figure in ('position_noise', 'velocity_noise'))
+        self._covariances: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         self.restart()
 
     def restart(self) -> None:
         """Forget the history: the next sample starts the observers at zero residual."""
         self._previous: _Previous | None = None
+        self._linear.restart()
         self.impulse = np.zeros(3)
         """Unexplained linear momentum change since the start (N·s): the pushes' impulse so far."""
-        self.force = np.zeros(3)
-        """Linear momentum residual: the push force (N, world)."""
+        self.lagged_force = np.zeros(3)
+        """The impulse's rate through the generalized observer's lag (N, world; 3,): the push force
+        consistent with ``tau_ext`` in transients."""
         self.tau_ext = np.zeros(self._robot.nv)
         """Generalized momentum residual: the push's generalized force (nv,, base included)."""
+
+    @property
+    def push_force(self) -> np.ndarray:
+        """Return the linear momentum filter's push force (N, world; 3,)."""
+        return np.zeros(3) if self._linear.state is None else self._linear.state[6:]
 
     def _mass(self, q: np.ndarray) -> np.ndarray:
         """Joint-space inertia M(q) (armatures included), symmetric."""
@@ -275,17 +472,43 @@ class _Observers:
         return np.triu(mass) + np.triu(mass, 1).T
 
     def _terms(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Linear momentum, generalized momentum and C(q, v)ᵀ v − g(q) + the springs' and dampers' forces."""
+        """
+        m·c and the linear momentum (6,).
+
+        Generalized momentum and C(q, v)ᵀ v − g(q) + the springs' and dampers' forces.
+        """
         robot, pm, data = self._robot, self._robot.pin_model, self._data
         pin.centerOfMass(pm, data, q, v)
-        linear = robot.total_mass * np.array(data.vcom[0])
+        linear = robot.total_mass * np.concatenate([data.com[0], data.vcom[0]])
         coriolis = pin.computeCoriolisMatrix(pm, data, q, v)
-        rest = coriolis.T @ v - pin.computeGeneralizedGravity(pm, data, q) + robot.actuation(robot.passive_efforts(q, v))
+        rest = coriolis.T @ v - pin.computeGeneralizedGravity(pm, data, q) + robot.actuation(
+            robot.passive_efforts(q, v))
         return linear, self._mass(q) @ v, rest
 
-    def _jump(self, state: Reconstruction, effort_change: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Change of the feet's ground force (3,) and generalized force (nv,) when the efforts change
-        by ``effort_change`` at a fixed state (the push unchanged): the constrained response."""
+    def _reading_noise(self, reference: str) -> tuple[np.ndarray, np.ndarray]:
+        """
+        Covariances (3 × 3 each) of m·c and p from the joint readings' noise.
+
+        The base placed on the ``reference`` foot; taken at the upright posture (the robot stands
+        near it), once per foot.
+        """
+        if reference not in self._covariances:
+            robot, upright = self._robot, self._dynamics.standing_state().q
+            joint_rates = np.column_stack([self._dynamics.velocity_on(upright, unit, reference)
+                                           for unit in np.eye(robot.nu)])
+            com = robot.total_mass * pin.jacobianCenterOfMass(robot.pin_model, self._data,
+                                                              upright) @ joint_rates
+            self._covariances[reference] = tuple(com @ np.diag(noise) @ com.T
+                                                 for noise in self._joint_noise)
+        return self._covariances[reference]
+
+    def _jump(self, state: Reconstruction,
+              effort_change: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """
+        Change of the feet's ground force (3,) and generalized force (nv,) when the efforts change.
+
+        By ``effort_change`` at a fixed state (the push unchanged): the constrained response.
+        """
         robot = self._robot
         mass = self._mass(state.q)
         tau = robot.actuation(effort_change)
@@ -295,36 +518,69 @@ class _Observers:
         return robot.total_mass * jcom @ acceleration, mass @ acceleration - tau
 
     def update(self, t: float, state: Reconstruction, effort: np.ndarray) -> None:
-        """Advance to a sample (``effort`` held since the previous one; the wrenches measured under it).
+        """
+        Advance to a sample.
 
+        ``effort`` is held since the previous one; the wrenches are measured under it.
         """
         linear, general, rest = self._terms(state.q, state.v)
+        noise = self._reading_noise(state.reference)
         prev = self._previous
-        if prev is not None:
+        if prev is None:
+            self._linear.start(linear, noise)
+        else:
             dt = t - prev.stamp
             # the feet's forces jump with the efforts at the period start: the previous sample's
             # readings were measured under the previous efforts
             ground_jump, contact_jump = self._jump(prev.state, effort - prev.effort)
             # the last `window` of the period is the reading itself, the rest runs from the start
             # (the previous reading and the jump) to it
-            last = min(self._window / dt, 1.0)
-            ground = (last * state.ground_force
-                      + (1.0 - last) * 0.5 * (prev.state.ground_force + ground_jump + state.ground_force))
-            contact = (last * state.contact_force
-                       + (1.0 - last) * 0.5 * (prev.state.contact_force + contact_jump + state.contact_force))
-            force_rate = (linear - prev.linear) / dt - ground - self._gravity
+            window = min(self._window, dt)
+            ramp, start = dt - window, prev.state.ground_force + ground_jump
+            last = window / dt
+            ground = last * state.ground_force + (1.0 - last) * 0.5 * (start + state.ground_force)
+            # ∫(dt − t) f dt of the ramp and the held reading
+            moment = (start * (dt * ramp - ramp**2 / 2) + (state.ground_force - start) *
+                      (dt * ramp / 2 - ramp**2 / 3) + state.ground_force * window**2 / 2 +
+                      self._gravity * dt * dt / 2)
+            contact = (last * state.contact_force + (1.0 - last) * 0.5 *
+                       (prev.state.contact_force + contact_jump + state.contact_force))
+            known = dt * (ground + self._gravity)
+            momentum = self._linear.state[3:6]
+            self._linear.update(dt, known, moment, linear, noise)
+            force_rate = (self._linear.state[3:6] - momentum - known) / dt
+            self.impulse = self.impulse + dt * force_rate
             torque_rate = ((general - prev.general) / dt - self._robot.actuation(effort) - contact
                            - 0.5 * (prev.rest + rest))
-            self.impulse = self.impulse + dt * force_rate
             alpha = 1.0 - math.exp(-self._gain * dt)
-            self.force = self.force + alpha * (force_rate - self.force)
+            self.lagged_force = self.lagged_force + alpha * (force_rate - self.lagged_force)
             self.tau_ext = self.tau_ext + alpha * (torque_rate - self.tau_ext)
-        self._previous = _Previous(t, state, effort, linear, general, rest)
+        self._previous = _Previous(t, state, effort, general, rest)
 
 
 def _size_direction(vector: np.ndarray) -> tuple[float, float]:
     """Horizontal magnitude and push direction (0 forward, clockwise from above positive)."""
     return float(math.hypot(vector[0], vector[1])), float(math.atan2(-vector[1], vector[0]))
+
+
+class _Offset:
+    """
+    What a residual reads while no push runs (the sensors' bias, the model's error).
+
+    The mean of the samples learnt so far while they span less than ``time`` s, then a first-order
+    lag of that time constant.
+    """
+
+    def __init__(self, time: float, size: int) -> None:
+        self._time = time
+        self._count = 0
+        self.value = np.zeros(size)
+
+    def learn(self, sample: np.ndarray, dt: float) -> None:
+        """Take a sample ``dt`` after the previous one (0 for the first)."""
+        self._count += 1
+        weight = max(1.0 / self._count, 1.0 - math.exp(-dt / self._time))
+        self.value = self.value + weight * (sample - self.value)
 
 
 @dataclass(frozen=True)
@@ -338,21 +594,29 @@ class _Impulse:
 
 
 class PushEstimator:
-    """Push force, height, kind and size from joint states and the feet's wrenches.
+    """
+    Push force, height, kind and size from joint states and the feet's wrenches.
 
     Between pushes the estimate is kind None with size and force 0 (height and direction of the
-    last push), or the last detected impulse (force 0, impulse = size, elapsed counting on from
-    its onset) until the next onset.
-    During a push ``force`` is the current force: the kind is IMPULSE with the size predicted for
-    a standard impulse (force × IMPULSE_DURATION) up to ``impulse_max_duration``, then CONSTANT.
+    last push), or the last detected impulse (force 0, impulse = size, elapsed counting on from its
+    onset) until the next onset. During a push ``force`` is the current force: the kind is IMPULSE
+    up to ``impulse_max_duration``, then CONSTANT.  A running impulse's size is the larger of the
+    standard impulse's at the current force (force × IMPULSE_DURATION) and the impulse so far: the
+    force estimate lags the push, and as it decays after the push has ended, force ×
+    IMPULSE_DURATION alone fell to a small impulse's gains just when the robot needed the largest
+    torques (the suite lost 12.8 → 9.7 N·s forward).
     """
 
     def __init__(self, model: ContactRobot, settings: EstimatorSettings) -> None:
         self.model = model
         self.settings = settings
         self._reconstruct = _Reconstructor(model, settings.contact_threshold)
-        self._observers = _Observers(model, settings.observer_gain, settings.wrench_window)
+        self._observers = _Observers(model, settings)
         self._fit = _HeightFit(model)
+        self._force_offset = _Offset(settings.tare_time, 3)
+        self._torque_offset = _Offset(settings.tare_time, model.nv)
+        self._noise = _Offset(settings.tare_time, 1)
+        """Mean square of the tared horizontal force while no push runs (N²)."""
         self.state: Reconstruction | None = None
         """The full state of the last sample used."""
         self._stamp: float | None = None
@@ -363,72 +627,94 @@ class PushEstimator:
     def _forget_push(self) -> None:
         self._onset: float | None = None
         self._start_impulse = np.zeros(3)  # impulse integral at the last quiet sample
+        self._start_stamp = 0.0  # and its stamp
         self._last_impulse: _Impulse | None = None
         self._height = 0.0
         self._direction = 0.0
 
     def update(self, stamp: float, q: Any, v: Any, effort: Any, wrenches: Any) -> PushEstimate:
-        """Process one sample and return the current estimate.
+        """
+        Process one sample and return the current estimate.
 
-        q, v, effort (nu,) are in model joint order (the actuator efforts); ``wrenches``
-        (n_feet × 6: force, moment) are each foot's ground reaction in its sensor frame about the sole
-        centre, in the model file's contact order.  Raises ConfigError on non-finite or wrongly sized
-        input or a stamp not after the previous one (at most ``max_gap`` before it); the sample is
-        then ignored.  A jump of more than ``max_gap`` either way (a gap, a clock reset) restarts the
-        observers and forgets the last push.
+        q, v, effort (nu,) are in model joint order (the actuator efforts); ``wrenches`` (n_feet ×
+        6: force, moment) are each foot's ground reaction in its sensor frame about the sole
+        centre, in the model file's contact order.  Raises ConfigError on non-finite or wrongly
+        sized input, values beyond ±MAX_MAGNITUDE, a stamp that is no time
+        (``interfaces.check_time``) or one not after the previous one (at most ``max_gap`` before
+        it); the sample is then ignored.  A jump of more than ``max_gap`` either way (a gap, a
+        clock reset) restarts the observers and forgets the last push.
         """
         n, feet = self.model.nu, len(self.model.contacts)
-        if not math.isfinite(stamp):
-            raise ConfigError(f"stamp {stamp} is not finite")
-        q, v, tau = (finite_vector(name, x, n) for name, x in (("q", q), ("v", v), ("effort", effort)))
-        wrenches = finite_vector("foot wrenches", wrenches, feet * WRENCH_SIZE).reshape(feet, WRENCH_SIZE)
+        check_time(stamp, 'stamp')
+        q, v, tau = (finite_vector(name, x, n)
+                     for name, x in (('q', q), ('v', v), ('effort', effort)))
+        wrenches = finite_vector('foot wrenches', wrenches,
+                                 feet * WRENCH_SIZE).reshape(feet, WRENCH_SIZE)
         if self._stamp is not None and 0 <= self._stamp - stamp <= self.settings.max_gap:
-            raise ConfigError(f"stamp {stamp:.6f} s is not after the previous one ({self._stamp:.6f} s)")
-        self.restarted = self._stamp is not None and abs(stamp - self._stamp) > self.settings.max_gap
-        if self.restarted:
+            raise ConfigError(
+                f'stamp {stamp:.6f} s is not after the previous one ({self._stamp:.6f} s)')
+        restarted = self._stamp is not None and abs(stamp - self._stamp) > self.settings.max_gap
+        if restarted:
             self._observers.restart()
             self._forget_push()
-        self.state = self._reconstruct(q, v, wrenches)
-        self._observers.update(stamp, self.state, tau)
-        self._stamp = stamp
-        return self._classify(stamp, self.state.q)
+        state = self._reconstruct(q, v, wrenches)
+        self._observers.update(stamp, state, tau)
+        dt = 0.0 if self._stamp is None or restarted else stamp - self._stamp
+        self.restarted, self.state, self._stamp = restarted, state, stamp
+        return self._classify(stamp, dt, self.state.q)
 
-    def _classify(self, stamp: float, q: np.ndarray) -> PushEstimate:
+    def _classify(self, stamp: float, dt: float, q: np.ndarray) -> PushEstimate:
         st, obs = self.settings, self._observers
-        force, direction = _size_direction(obs.force)
+        force_vector = obs.push_force - self._force_offset.value
+        force, direction = _size_direction(force_vector)
+        scale = max(1.0, st.onset_sigmas * math.sqrt(self._noise.value[0]) / st.onset_threshold)
         if self._onset is None:
-            if force < st.release_threshold:
-                self._start_impulse = obs.impulse
-            elif force >= st.onset_threshold:
+            if force < scale * st.release_threshold:
+                self._start_impulse, self._start_stamp = obs.impulse, stamp
+            elif force >= scale * st.onset_threshold:
                 self._onset, self._last_impulse = stamp, None
                 self._fit.reset()
-        elif force < st.release_threshold:
+        elif force < scale * st.release_threshold:
             if stamp - self._onset <= st.impulse_max_duration + STAMP_RESOLUTION:
-                size, self._direction = _size_direction(obs.impulse - self._start_impulse)
+                size, self._direction = _size_direction(self._push_impulse(stamp))
                 self._last_impulse = _Impulse(self._onset, size, self._height, self._direction)
-            self._onset, self._start_impulse = None, obs.impulse
+            self._onset, self._start_impulse, self._start_stamp = None, obs.impulse, stamp
         if self._onset is None:
+            self._force_offset.learn(obs.push_force, dt)
+            self._torque_offset.learn(obs.tau_ext, dt)
+            self._noise.learn(np.array([force * force]), dt)
             kept = self._last_impulse
             if kept is None:
                 return PushEstimate(stamp, None, 0.0, self._height, self._direction, 0.0, 0.0, 0.0)
-            return PushEstimate(stamp, PushKind.IMPULSE, kept.size, kept.height, kept.direction, 0.0,
-                                kept.size, stamp - kept.onset)
-        self._fit.add(q, obs.force, obs.tau_ext)
+            return PushEstimate(stamp, PushKind.IMPULSE, kept.size, kept.height, kept.direction,
+                                0.0, kept.size, stamp - kept.onset)
+        self._fit.add(q, obs.lagged_force - self._force_offset.value,
+                      obs.tau_ext - self._torque_offset.value)
         height = self._fit.height()
         if height is not None:
             self._height = height
         self._direction = direction
         elapsed = stamp - self._onset
-        impulse, _ = _size_direction(obs.impulse - self._start_impulse)
+        impulse, _ = _size_direction(self._push_impulse(stamp))
         if elapsed <= st.impulse_max_duration + STAMP_RESOLUTION:
-            kind, size = PushKind.IMPULSE, force * IMPULSE_DURATION
+            kind, size = PushKind.IMPULSE, max(force * IMPULSE_DURATION, impulse)
         else:
             kind, size = PushKind.CONSTANT, force
         return PushEstimate(stamp, kind, size, self._height, direction, force, impulse, elapsed)
 
+    def _push_impulse(self, stamp: float) -> np.ndarray:
+        """
+        Return the tared impulse (N·s, 3,) of the running push from its last quiet sample.
+
+        To ``stamp``.
+        """
+        return (self._observers.impulse - self._start_impulse
+                - (stamp - self._start_stamp) * self._force_offset.value)
+
 
 class StampPairer:
-    """Matches message streams (a joint state and every foot's wrench) by equal stamps.
+    """
+    Matches message streams (a joint state and every foot's wrench) by equal stamps.
 
     Items wait in a small buffer per stream; when a stamp is complete on every stream, its items
     are returned and everything older still waiting is dropped (a partner of it was lost).
@@ -438,14 +724,18 @@ class StampPairer:
         self.capacity = capacity
         self._pending: tuple[dict[int, Any], ...] = tuple({} for _ in range(streams))
 
-    def add(self, side: int, stamp: int, item: Any) -> tuple[tuple[Any, ...] | None, list[tuple[int, int]]]:
-        """Add an item of stream ``side`` (0 … streams − 1) at ``stamp`` (ns).
+    def add(self, side: int, stamp: float,
+            item: Any) -> tuple[tuple[Any, ...] | None, list[tuple[int, float]]]:
+        """
+        Add an item of stream ``side`` (0 … streams − 1).
 
-        Returns the completed items (one per stream, in stream order) or None, and the (side, stamp)
-        of the items dropped unmatched.
+        At ``stamp`` (s, ``interfaces.stamp_seconds``).
+
+        Returns the completed items (one per stream, in stream order) or None, and the (side,
+        stamp) of the items dropped unmatched.
         """
         self._pending[side][stamp] = item
-        dropped: list[tuple[int, int]] = []
+        dropped: list[tuple[int, float]] = []
         if all(stamp in pending for pending in self._pending):
             items = tuple(pending.pop(stamp) for pending in self._pending)
             for s, pending in enumerate(self._pending):

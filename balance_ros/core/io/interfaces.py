@@ -1,4 +1,5 @@
-"""The suite's topic names and how values are packed into standard messages (ROS-free).
+"""
+The suite's topic names and how values are packed into standard messages (ROS-free).
 
 Pushes travel as wrenches: a horizontal force F (world frame) acting on the body at height h
 has, about the sole origin, the moment p × F with p = (0, 0, h), so (F, M) encodes size,
@@ -10,46 +11,49 @@ with its field names.  Nodes only convert these to and from messages.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-
-import numpy as np
+import math
 
 from balance_ros.core.errors import ConfigError
 from balance_ros.core.model.push import PushKind
+import numpy as np
 
-CLOCK = "/clock"
-JOINT_STATES = "/joint_states"
-WRENCH_STAMPED = "geometry_msgs/msg/WrenchStamped"
-PUSH_REQUEST = "/push/request"
-PUSH_APPLIED = "/push/applied"
-PUSH_ESTIMATE = "/push/estimate"
-PUSH_ESTIMATE_WRENCH = "/push/estimate/wrench"
-GAINS = "/gain_scheduler/gains"
-DESIRED_STATE = "/gain_scheduler/desired_state"
-EFFORT_COMMANDS = "/effort_controller/commands"
-DIAGNOSTICS = "/diagnostics"
-RESET_SERVICE = "/simulator/reset"
+CLOCK = '/clock'
+JOINT_STATES = '/joint_states'
+WRENCH_STAMPED = 'geometry_msgs/msg/WrenchStamped'
+PUSH_REQUEST = '/push/request'
+PUSH_APPLIED = '/push/applied'
+PUSH_ESTIMATE = '/push/estimate'
+PUSH_ESTIMATE_WRENCH = '/push/estimate/wrench'
+GAINS = '/gain_scheduler/gains'
+DESIRED_STATE = '/gain_scheduler/desired_state'
+EFFORT_COMMANDS = '/effort_controller/commands'
+DIAGNOSTICS = '/diagnostics'
+RESET_SERVICE = '/simulator/reset'
 
 SUITE_TOPICS: dict[str, str] = {
-    CLOCK: "rosgraph_msgs/msg/Clock",
-    JOINT_STATES: "sensor_msgs/msg/JointState",
+    CLOCK: 'rosgraph_msgs/msg/Clock',
+    JOINT_STATES: 'sensor_msgs/msg/JointState',
     PUSH_REQUEST: WRENCH_STAMPED,
     PUSH_APPLIED: WRENCH_STAMPED,
-    PUSH_ESTIMATE: "std_msgs/msg/Float64MultiArray",
+    PUSH_ESTIMATE: 'std_msgs/msg/Float64MultiArray',
     PUSH_ESTIMATE_WRENCH: WRENCH_STAMPED,
-    GAINS: "std_msgs/msg/Float64MultiArray",
-    DESIRED_STATE: "sensor_msgs/msg/JointState",
-    EFFORT_COMMANDS: "std_msgs/msg/Float64MultiArray",
-    DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
+    GAINS: 'std_msgs/msg/Float64MultiArray',
+    DESIRED_STATE: 'sensor_msgs/msg/JointState',
+    EFFORT_COMMANDS: 'std_msgs/msg/Float64MultiArray',
+    DIAGNOSTICS: 'diagnostic_msgs/msg/DiagnosticArray',
 }
 """Every topic of the suite but the feet's, and its type (:func:`suite_topics` adds the feet)."""
 
 
 def foot_wrench_topic(contact: str) -> str:
-    """The default wrench topic of a foot: ``/<contact name>/wrench`` (``/foot/wrench`` for the sagittal foot)."""
-    return f"/{contact}/wrench"
+    """
+    Return the default wrench topic of a foot.
+
+    ``/<contact name>/wrench`` (``/foot/wrench`` for the sagittal foot).
+    """
+    return f'/{contact}/wrench'
 
 
 def suite_topics(foot_topics: Sequence[str]) -> dict[str, str]:
@@ -78,40 +82,72 @@ class PushWrench:
         f = np.asarray(force, dtype=float)
         m = np.asarray(moment, dtype=float)
         if not (np.all(np.isfinite(f)) and np.all(np.isfinite(m))):
-            raise ConfigError(f"push wrench is not finite: force {f}, moment {m}")
+            raise ConfigError(f'push wrench is not finite: force {f}, moment {m}')
         size = float(math.hypot(f[0], f[1]))
+        if not math.isfinite(size):
+            raise ConfigError(f'push force {f.tolist()} N is too large: its size overflows')
         if size < min_force:
             return PushWrench(0.0, 0.0, 0.0)
-        # M = h ez × F = h (-Fy, Fx, 0)  =>  h = (M · (ez × F)) / |F|²
-        height = float((-m[0] * f[1] + m[1] * f[0]) / size**2)
+        # M = h ez × F = h (-Fy, Fx, 0)  =>  h = M · (ez × u) / |F| with u = F / |F| (no |F|²,
+        # which overflows)
+        unit = f / size
+        height = float((-m[0] * unit[1] + m[1] * unit[0]) / size)
+        if not math.isfinite(height):
+            raise ConfigError(
+                f'push moment {m.tolist()} N*m is too large for force {f.tolist()} N: the height '
+                'overflows'
+            )
         return PushWrench(size, height, float(math.atan2(-f[1], f[0])))
 
 
 def gain_labels(joints: tuple[str, ...], states: tuple[str, ...]) -> tuple[str, str]:
     """Layout labels of a gains message: ``efforts=a,b`` and ``states=a.position,…``."""
-    return "efforts=" + ",".join(joints), "states=" + ",".join(states)
+    return 'efforts=' + ','.join(joints), 'states=' + ','.join(states)
 
 
-STAMP_LABEL = "stamp_ns="
+STAMP_LABEL = 'stamp_ns='
+MAX_STAMP_DIGITS = 19
+"""Digits of the longest stamp label: builtin_interfaces/Time spans less than 10¹⁹ ns."""
 """Label prefix of a gains message's optional third layout dimension (size 1): the stamp, in
 whole nanoseconds, of the schedule the gains belong to (the desired state stamped the same)."""
 
 
 def stamp_seconds(sec: int, nanosec: int) -> float:
-    """A builtin_interfaces/Time (sec, nanosec) in seconds: the one conversion every node uses."""
-    return sec + nanosec * 1e-9
+    """
+    Return a builtin_interfaces/Time (sec, nanosec) in seconds: the one conversion every node uses.
+
+    Total over what the message can hold (int32 sec, uint32 nanosec): a negative ``sec`` gives a
+    time before 0 and ``nanosec`` ≥ 10⁹ carries into the seconds, as rclpy's ``Time.from_msg``
+    does (which refuses negative times); consumers that need a time in :data:`TIME_RANGE` check it
+    with :func:`check_time`.  The whole nanoseconds are scaled once, so the value is rclpy's
+    ``Time.from_msg(stamp).nanoseconds * 1e-9`` to the bit.
+    """
+    return (sec * 1_000_000_000 + nanosec) * 1e-9
+
+
+TIME_RANGE = (0.0, 2.0**31)
+"""The stamps (s) that are times: from 0 to the end of builtin_interfaces/Time's int32 seconds."""
+
+
+def check_time(seconds: float, what: str) -> float:
+    """``seconds`` if it is a time in :data:`TIME_RANGE`, else ConfigError naming ``what``."""
+    if not TIME_RANGE[0] <= seconds < TIME_RANGE[1]:
+        raise ConfigError(f'{what} {seconds} s is not a time between 0 and 2^31 s')
+    return seconds
 
 
 def stamp_label(nanoseconds: int) -> str:
-    """The gains layout label of a schedule stamp (whole nanoseconds)."""
-    return f"{STAMP_LABEL}{int(nanoseconds)}"
+    """Return the gains layout label of a schedule stamp (whole nanoseconds)."""
+    return f'{STAMP_LABEL}{int(nanoseconds)}'
 
 
 def parse_stamp_label(label: str) -> float:
-    """The stamp (s, as :func:`stamp_seconds` gives it) of a ``stamp_ns=<int>`` label."""
-    text = label[len(STAMP_LABEL):] if label.startswith(STAMP_LABEL) else ""
-    if not text.isdigit():
-        raise ConfigError(f"gains layout label {label!r} is not {STAMP_LABEL}<nanoseconds>")
+    """Return the stamp (s, as :func:`stamp_seconds` gives it) of a ``stamp_ns=<int>`` label."""
+    text = label[len(STAMP_LABEL):] if label.startswith(STAMP_LABEL) else ''
+    # ASCII digits only (str.isdigit takes '²', which int() refuses), and few enough for a float
+    if not (text.isascii() and text.isdigit() and len(text) <= MAX_STAMP_DIGITS):
+        raise ConfigError(f'gains layout label {label[:80]!r} is not {STAMP_LABEL}<nanoseconds> '
+                          f'(at most {MAX_STAMP_DIGITS} digits)')
     nanoseconds = int(text)
     return stamp_seconds(nanoseconds // 1_000_000_000, nanoseconds % 1_000_000_000)
 
@@ -119,18 +155,18 @@ def parse_stamp_label(label: str) -> float:
 def parse_gain_labels(labels: tuple[str, str]) -> tuple[tuple[str, ...], tuple[str, ...]]:
     """Effort and state names from a gains message's layout labels."""
     names = []
-    for label, prefix in zip(labels, ("efforts=", "states=")):
+    for label, prefix in zip(labels, ('efforts=', 'states=')):
         if not label.startswith(prefix):
-            raise ConfigError(f"gains layout label {label!r} does not start with {prefix!r}")
-        names.append(tuple(label[len(prefix):].split(",")))
+            raise ConfigError(f'gains layout label {label!r} does not start with {prefix!r}')
+        names.append(tuple(label[len(prefix):].split(',')))
     return names[0], names[1]
 
 
-ESTIMATE_FIELDS = ("stamp", "kind", "size", "height", "direction", "force", "impulse", "elapsed")
+ESTIMATE_FIELDS = ('stamp', 'kind', 'size', 'height', 'direction', 'force', 'impulse', 'elapsed')
 """Fields of the push estimate, in order: source stamp (s), kind (0 none, 1 impulse,
 2 constant), size (N·s for impulses, N for constant pushes), height (m), direction (rad),
 current force (N), impulse so far (N·s), time since onset (s)."""
-ESTIMATE_LABEL = "push=" + ",".join(ESTIMATE_FIELDS)
+ESTIMATE_LABEL = 'push=' + ','.join(ESTIMATE_FIELDS)
 KIND_CODES = {None: 0.0, PushKind.IMPULSE: 1.0, PushKind.CONSTANT: 2.0}
 
 
@@ -155,16 +191,19 @@ class PushEstimate:
     @staticmethod
     def from_array(label: str, values: list[float]) -> PushEstimate:
         """Decode by the layout label, so field order is never assumed."""
-        if not label.startswith("push="):
+        if not label.startswith('push='):
             raise ConfigError(f"push estimate label {label!r} does not start with 'push='")
-        names = label[len("push="):].split(",")
-        if len(names) != len(values) or set(ESTIMATE_FIELDS) - set(names):
-            raise ConfigError(f"push estimate has fields {names} and {len(values)} values")
+        names = label[len('push='):].split(',')
+        if len(names) != len(values) or len(
+                set(names)) != len(names) or set(ESTIMATE_FIELDS) - set(names):
+            raise ConfigError(
+                f'push estimate has fields {names[:20]} and {len(values)} values (each of '
+                f'{list(ESTIMATE_FIELDS)} once)')
         field = dict(zip(names, values))
         if not all(math.isfinite(v) for v in field.values()):
-            raise ConfigError(f"push estimate has non-finite values: {field}")
+            raise ConfigError(f'push estimate has non-finite values: {field}')
         kinds = {code: kind for kind, code in KIND_CODES.items()}
-        if field["kind"] not in kinds:
+        if field['kind'] not in kinds:
             raise ConfigError(f"push estimate kind {field['kind']} is not 0, 1 or 2")
-        return PushEstimate(field["stamp"], kinds[field["kind"]], field["size"], field["height"],
-                            field["direction"], field["force"], field["impulse"], field["elapsed"])
+        return PushEstimate(field['stamp'], kinds[field['kind']], field['size'], field['height'],
+                            field['direction'], field['force'], field['impulse'], field['elapsed'])

@@ -1,4 +1,5 @@
-"""Reading a recorded run bag back into arrays and judging it (ROS-free).
+"""
+Reading a recorded run bag back into arrays and judging it (ROS-free).
 
 Used by the demo's summary and by the loop benchmark: did the robot stay up, how far did it
 move, how much torque did it use, how well did the estimator track the true push, when did a
@@ -8,21 +9,20 @@ horizontal force vectors (any direction), feet are whatever the simulator's /dia
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 from pathlib import Path
 
-import numpy as np
-
+from balance_ros.core.errors import BagError
 from balance_ros.core.io import interfaces
 from balance_ros.core.io.bag_io import BagReader, deserialize
-from balance_ros.core.errors import BagError
 from balance_ros.core.model.contact_robot import ContactRobot
-from balance_ros.core.model.push import IMPULSE_DURATION, direction_vector
+from balance_ros.core.model.push import direction_vector, IMPULSE_DURATION
+import numpy as np
 
 DETECTION_FORCE = 5.0
 """True push force (N) above which a push counts as started, for the detection delay."""
-LIFTED = " lifted"
+LIFTED = ' lifted'
 """The simulator's /diagnostics episode of a foot off the ground is '<foot> lifted'."""
 SETTLED_AFTER_ONSET = 0.05
 """Seconds after onset after which a constant push's size and height are compared."""
@@ -40,7 +40,8 @@ def _vector(v: object) -> np.ndarray:
 
 @dataclass(frozen=True)
 class RunRecord:
-    """The time series of one run, each indexed by its own stamps (sim time, s).
+    """
+    The time series of one run, each indexed by its own stamps (sim time, s).
 
     ``positions``, ``velocities``, ``efforts`` (n × joints); ``push_force`` (m × 3) the true push
     force vector (world), ``push_height`` (m,) its height; ``estimate`` (k × estimate fields).
@@ -63,13 +64,14 @@ class RunRecord:
         return self.estimate[:, interfaces.ESTIMATE_FIELDS.index(name)]
 
     def estimated_force(self) -> np.ndarray:
-        """The estimated push force vector (k × 3, world) over time."""
-        directions = self.estimate_field("direction") if self.estimate.size else np.zeros(0)
-        return self.estimate_field("force")[:, None] * np.array([direction_vector(d) for d in directions]).reshape(-1, 3)
+        """Return the estimated push force vector (k × 3, world) over time."""
+        directions = self.estimate_field('direction') if self.estimate.size else np.zeros(0)
+        return self.estimate_field('force')[:, None] * np.array(
+            [direction_vector(d) for d in directions]).reshape(-1, 3)
 
     @property
     def push_size(self) -> np.ndarray:
-        """The true push force's magnitude (N) over time."""
+        """Return the true push force's magnitude (N) over time."""
         return np.linalg.norm(self.push_force, axis=1)
 
 
@@ -82,18 +84,23 @@ def read_run(bag: str | Path, joints: tuple[str, ...]) -> RunRecord:
     push_t, push_f, push_h = [], [], []
     est_t, est = [], []
     diags = []
-    wanted = [interfaces.JOINT_STATES, interfaces.PUSH_APPLIED, interfaces.PUSH_ESTIMATE, interfaces.DIAGNOSTICS]
+    wanted = [
+        interfaces.JOINT_STATES, interfaces.PUSH_APPLIED, interfaces.PUSH_ESTIMATE,
+        interfaces.DIAGNOSTICS
+    ]
     for message in reader.messages([t for t in wanted if t in reader.topics]):
         msg = deserialize(message.data, message.type_name)
         if message.topic == interfaces.JOINT_STATES:
             index = {name: i for i, name in enumerate(msg.name)}
             if any(j not in index for j in joints):
-                raise BagError(f"{bag}: joint state at {_stamp(msg.header):.3f} s lacks joints {joints}")
+                raise BagError(
+                    f'{bag}: joint state at {_stamp(msg.header):.3f} s lacks joints {joints}')
             order = [index[j] for j in joints]
             state_t.append(_stamp(msg.header))
             pos.append(np.asarray(msg.position)[order])
             vel.append(np.asarray(msg.velocity)[order])
-            eff.append(np.asarray(msg.effort)[order] if len(msg.effort) else np.full(len(joints), np.nan))
+            eff.append(
+                np.asarray(msg.effort)[order] if len(msg.effort) else np.full(len(joints), np.nan))
         elif message.topic == interfaces.PUSH_APPLIED:
             force = _vector(msg.wrench.force)
             push = interfaces.PushWrench.from_wrench(force, _vector(msg.wrench.torque))
@@ -109,7 +116,7 @@ def read_run(bag: str | Path, joints: tuple[str, ...]) -> RunRecord:
                 diags.append((_stamp(msg.header), status.name, status.message,
                               {kv.key: kv.value for kv in status.values}))
     if not state_t:
-        raise BagError(f"{bag}: no joint states recorded")
+        raise BagError(f'{bag}: no joint states recorded')
     empty = np.zeros((0, len(interfaces.ESTIMATE_FIELDS)))
     return RunRecord(
         joints, np.array(state_t), np.array(pos), np.array(vel), np.array(eff),
@@ -143,9 +150,14 @@ class PushEpisode:
 
 
 def _episode_bounds(run: RunRecord, active: np.ndarray) -> list[tuple[int, int]]:
-    """[begin, finish) sample ranges of constant true push; a push that replaces another at
-    once (a new force or height without a zero in between) starts a new episode."""
-    changed = np.concatenate([[False], (np.linalg.norm(np.diff(run.push_force, axis=0), axis=1) > 1e-6)
+    """
+    [begin, finish) sample ranges of constant true push.
+
+    A push that replaces another at once (a new force or height without a zero in between) starts a
+    new episode.
+    """
+    changed = np.concatenate([[False],
+                              (np.linalg.norm(np.diff(run.push_force, axis=0), axis=1) > 1e-6)
                               | (np.abs(np.diff(run.push_height)) > 1e-6)])
     starts = np.flatnonzero(active & (changed | ~np.concatenate([[False], active[:-1]])))
     bounds = []
@@ -158,7 +170,8 @@ def _episode_bounds(run: RunRecord, active: np.ndarray) -> list[tuple[int, int]]
 
 
 def push_episodes(run: RunRecord) -> list[PushEpisode]:
-    """Split the true push into episodes and score the estimate on each.
+    """
+    Split the true push into episodes and score the estimate on each.
 
     Impulses (shorter than 1.5 × the 0.1 s impulse) compare the N·s the estimator reports
     SETTLED_AFTER_END after the push ended; constant pushes compare the mean estimated force and
@@ -167,26 +180,32 @@ def push_episodes(run: RunRecord) -> list[PushEpisode]:
     """
     active = run.push_size > DETECTION_FORCE
     episodes = []
-    kind = run.estimate_field("kind") if run.estimate.size else np.zeros(0)
+    kind = run.estimate_field('kind') if run.estimate.size else np.zeros(0)
     for begin, finish in _episode_bounds(run, active):
         start, end = run.push_time[begin], run.push_time[min(finish, len(run.push_time) - 1)]
         dt = np.diff(run.push_time[begin:finish + 1]).mean() if finish - begin > 1 else 0.0
         impulsive = bool(end - start <= 1.5 * IMPULSE_DURATION)
         force = run.push_force[begin:finish]
         height = float(np.median(run.push_height[begin:finish]))
-        detected = np.flatnonzero((run.estimate_time >= start) & (kind > 0) & (run.estimate_field("force") > 0))
+        detected = np.flatnonzero((run.estimate_time >= start) & (kind > 0)
+                                  & (run.estimate_field('force') > 0))
         delay = float(run.estimate_time[detected[0]] - start) if detected.size else math.inf
         if impulsive:
             true_size = float(np.linalg.norm(np.sum(force, axis=0)) * dt)
-            after = np.flatnonzero((run.estimate_time >= end + SETTLED_AFTER_END - 1e-9) & (kind == 1))
+            after = np.flatnonzero((run.estimate_time >= end + SETTLED_AFTER_END - 1e-9)
+                                   & (kind == 1))
             row = run.estimate[after[0]] if after.size else None
-            est_size = float(row[interfaces.ESTIMATE_FIELDS.index("size")]) if row is not None else math.nan
-            est_height = float(row[interfaces.ESTIMATE_FIELDS.index("height")]) if row is not None else math.nan
+            est_size = float(
+                row[interfaces.ESTIMATE_FIELDS.index('size')]) if row is not None else math.nan
+            est_height = float(
+                row[interfaces.ESTIMATE_FIELDS.index('height')]) if row is not None else math.nan
         else:
             true_size = float(np.mean(np.linalg.norm(force, axis=1)))
             window = (run.estimate_time >= start + SETTLED_AFTER_ONSET) & (run.estimate_time < end)
-            est_size = float(np.mean(run.estimate_field("force")[window])) if window.any() else math.nan
-            est_height = float(np.mean(run.estimate_field("height")[window])) if window.any() else math.nan
+            est_size = float(np.mean(
+                run.estimate_field('force')[window])) if window.any() else math.nan
+            est_height = float(np.mean(
+                run.estimate_field('height')[window])) if window.any() else math.nan
         episodes.append(PushEpisode(float(start), float(end), impulsive, true_size, height,
                                     est_size, est_height, delay))
     return episodes
@@ -216,50 +235,54 @@ class RunSummary:
 
 
 def lift_offs(run: RunRecord) -> list[LiftOff]:
-    """The feet's lift-offs, from the simulator's '<foot> lifted' /diagnostics episodes."""
+    """Return the feet's lift-offs, from the simulator's '<foot> lifted' /diagnostics episodes."""
     found, open_ = [], {}
     for _, name, message, values in run.diagnostics:
-        key, _, _ = message.partition(":")
-        if name != "simulator" or not key.endswith(LIFTED) or values.get("event") not in ("start", "end"):
+        key, _, _ = message.partition(':')
+        if name != 'simulator' or not key.endswith(LIFTED) or values.get('event') not in ('start',
+                                                                                          'end'):
             continue
         foot = key[: -len(LIFTED)]
-        if values["event"] == "start":
-            open_[foot] = float(values["time"])
+        if values['event'] == 'start':
+            open_[foot] = float(values['time'])
         elif foot in open_:
-            found.append(LiftOff(foot, open_.pop(foot), float(values.get("time", math.nan))))
+            found.append(LiftOff(foot, open_.pop(foot), float(values.get('time', math.nan))))
     found += [LiftOff(foot, start, math.inf) for foot, start in open_.items()]
     return sorted(found, key=lambda lift: lift.start)
 
 
 def summarize(run: RunRecord, model: ContactRobot) -> RunSummary:
-    """Judge a run: a fall is a joint outside its limits, a non-finite state, or the
-    simulator's 'fell:' diagnostic."""
+    """
+    Judge a run: a fall is a joint outside its limits, a non-finite state.
+
+    Or the simulator's 'fell:' diagnostic.
+    """
     order = [model.joint_names.index(j) for j in run.joints]
     lower, upper = model.position_lower[order], model.position_upper[order]
     finite = np.all(np.isfinite(run.positions)) and np.all(np.isfinite(run.velocities))
     outside = (run.positions <= lower) | (run.positions >= upper)
-    reason = ""
+    reason = ''
     if not finite:
-        reason = "non-finite joint state"
+        reason = 'non-finite joint state'
     elif outside.any():
         i, j = np.argwhere(outside)[0]
-        reason = f"joint {run.joints[j]} left its limits at t={run.state_time[i]:.2f} s"
+        reason = f'joint {run.joints[j]} left its limits at t={run.state_time[i]:.2f} s'
     for stamp, _, message, _ in run.diagnostics:
-        if message.startswith("fell:") and not reason:
-            reason = f"{message} (t={stamp:.2f} s)"
+        if message.startswith('fell:') and not reason:
+            reason = f'{message} (t={stamp:.2f} s)'
     loop: dict[str, float] = {}
     for _, name, _, values in run.diagnostics:
-        if name == "simulator/loop" and values:
+        if name == 'simulator/loop' and values:
             loop = {k: float(v) for k, v in values.items() if _is_number(v)}
     return RunSummary(
-        duration=float(run.state_time[-1] - run.state_time[0]),
-        fell=bool(reason),
-        fall_reason=reason,
-        peak_angles={j: float(np.max(np.abs(run.positions[:, k]))) for k, j in enumerate(run.joints)},
-        peak_torques={j: float(np.nanmax(np.abs(run.efforts[:, k]))) for k, j in enumerate(run.joints)},
-        episodes=push_episodes(run),
-        loop=loop,
-        lift_offs=lift_offs(run),
+        duration=float(run.state_time[-1] - run.state_time[0]), fell=bool(reason),
+        fall_reason=reason, peak_angles={
+            j: float(np.max(np.abs(run.positions[:, k])))
+            for k, j in enumerate(run.joints)
+        }, peak_torques={
+            j: float(np.nanmax(np.abs(run.efforts[:, k])))
+            for k, j in enumerate(run.joints)
+        }, episodes=push_episodes(run), loop=loop, lift_offs=lift_offs(run),
     )
 
 

@@ -1,4 +1,5 @@
-"""Robots that stand on contacts: a URDF on an unactuated base, held up by its feet.
+"""
+Robots that stand on contacts: a URDF on an unactuated base, held up by its feet.
 
 :func:`load_robot` turns a model file (:mod:`balance_ros.core.model.spec`) into a
 :class:`ContactRobot`: the Pinocchio model of the base joints followed by the URDF, the
@@ -14,19 +15,21 @@ order; the full state is Pinocchio's (q, v) including the base.
 from __future__ import annotations
 
 from dataclasses import dataclass
+import functools
 from pathlib import Path
 
+from balance_ros.core.errors import ModelError
+from balance_ros.core.model.robot import file_checksum, FootLimits, GRAVITY, PushPoint
+from balance_ros.core.model.spec import ContactSpec, load_spec, ModelSpec
 import numpy as np
 import pinocchio as pin
-
-from balance_ros.core.errors import ModelError
-from balance_ros.core.model.robot import GRAVITY, FootLimits, PushPoint, file_checksum
-from balance_ros.core.model.spec import ContactSpec, ModelSpec, load_spec
 
 Phase = frozenset[str]
 """A contact phase: the names of the feet on the ground."""
 
-_BASE_JOINT_MODELS = {"prismatic": pin.JointModelPrismaticUnaligned, "revolute": pin.JointModelRevoluteUnaligned}
+_BASE_JOINT_MODELS = {
+    'prismatic': pin.JointModelPrismaticUnaligned, 'revolute': pin.JointModelRevoluteUnaligned
+}
 
 
 @dataclass(frozen=True)
@@ -40,7 +43,7 @@ class Contact:
 
     @property
     def name(self) -> str:
-        """The contact's name (a member of a :data:`Phase`)."""
+        """Return the contact's name, a member of a :data:`Phase`."""
         return self.spec.name
 
     @property
@@ -51,12 +54,21 @@ class Contact:
 
 @dataclass(frozen=True)
 class _Segment:
-    """A straight piece of the push chain at upright: the body of ``joint_id`` from world point
-    ``low`` to ``high`` (3,), ``low`` the lower end."""
+    """
+    A straight piece of the push chain at upright.
+
+    The body of ``joint_id`` from world point ``low`` to ``high`` (3,), ``low`` the lower end.
+    """
 
     joint_id: int
     low: np.ndarray
     high: np.ndarray
+
+
+def _read_only(array: np.ndarray) -> np.ndarray:
+    """Return the array, no longer writeable (a cached model property callers must not change)."""
+    array.flags.writeable = False
+    return array
 
 
 @dataclass(frozen=True, eq=False)
@@ -81,7 +93,7 @@ class ContactRobot:
 
     @property
     def name(self) -> str:
-        """The model's name (model file)."""
+        """Return the model's name, from the model file."""
         return self.spec.name
 
     @property
@@ -96,7 +108,7 @@ class ContactRobot:
 
     @property
     def nu(self) -> int:
-        """Number of controlled joints (efforts)."""
+        """Return the number of controlled joints (efforts)."""
         return len(self.joint_names)
 
     @property
@@ -106,24 +118,38 @@ class ContactRobot:
 
     @property
     def state_names(self) -> tuple[str, ...]:
-        """Controller state order: every joint's position, then every joint's velocity."""
-        return tuple(f"{j}.position" for j in self.joint_names) + tuple(f"{j}.velocity" for j in self.joint_names)
+        """Return controller state order: every joint's position, then every joint's velocity."""
+        return tuple(f'{j}.position' for j in self.joint_names) + tuple(f'{j}.velocity'
+                                                                        for j in self.joint_names)
 
-    @property
+    @functools.cached_property
     def prismatic(self) -> np.ndarray:
-        """(nu,) bool: which controlled joints are prismatic (m, m/s, N) rather than revolute (rad, rad/s, N·m)."""
-        pm = self.pin_model
-        return np.array(["Prismatic" in pm.joints[pm.getJointId(name)].shortname() for name in self.joint_names])
+        """
+        (nu,) bool, read-only: which controlled joints are prismatic.
 
-    @property
+        (m, m/s, N) rather than revolute (rad, rad/s, N·m).
+        """
+        pm = self.pin_model
+        return _read_only(np.array(['Prismatic' in pm.joints[pm.getJointId(name)].shortname()
+                                    for name in self.joint_names]))
+
+    @functools.cached_property
     def base_index(self) -> np.ndarray:
-        """Configuration (= velocity) indices of the unactuated base joints (one degree of freedom each)."""
-        return np.array([self.pin_model.joints[self.pin_model.getJointId(j.name)].idx_v
-                         for j in self.spec.base_joints], dtype=int)
+        """
+        Return configuration (= velocity) indices, read-only.
+
+        Of the unactuated base joints (one degree of freedom each); computed once (the dynamics use
+        it every step).
+        """
+        return _read_only(np.array([self.pin_model.joints[self.pin_model.getJointId(j.name)].idx_v
+                                    for j in self.spec.base_joints], dtype=int))
 
     @property
     def sole_origin(self) -> np.ndarray:
-        """The sole origin (3,, world): the midpoint of the feet's sole centres at upright, on the ground.
+        """
+        Return the sole origin (3,, world).
+
+        The midpoint of the feet's sole centres at upright, on the ground.
 
         A push request's moment is taken about this point (docs/nodes.md), and push heights are
         heights above the ground under it: a push (size, height h, direction) is the force F at
@@ -138,7 +164,7 @@ class ContactRobot:
 
     @property
     def all_contacts(self) -> Phase:
-        """The phase with every foot on the ground (the standing phase)."""
+        """Return the phase with every foot on the ground (the standing phase)."""
         return frozenset(c.name for c in self.contacts)
 
     @property
@@ -148,15 +174,16 @@ class ContactRobot:
 
     @property
     def weight(self) -> float:
-        """Body weight (N)."""
+        """Body weight, in N."""
         return self.total_mass * GRAVITY
 
     def contact(self, name: str) -> Contact:
-        """The contact of a name; ModelError when there is none."""
+        """Return the contact of a name; ModelError when there is none."""
         for contact in self.contacts:
             if contact.name == name:
                 return contact
-        raise ModelError(f"{self.spec.path}: no contact named {name!r} (have {sorted(self.all_contacts)})")
+        raise ModelError(
+            f'{self.spec.path}: no contact named {name!r} (have {sorted(self.all_contacts)})')
 
     def actuation(self, efforts: np.ndarray) -> np.ndarray:
         """Generalised force (nv,) of efforts (nu,) on the controlled joints; zero on the base."""
@@ -169,7 +196,8 @@ class ContactRobot:
         return -self.stiffness * q[self.q_index] - self.damping * v[self.v_index]
 
     def foot_levers(self) -> np.ndarray:
-        """Tipping lever (n_feet × nu, m) of each controlled joint on each foot.
+        """
+        Tipping lever (n_feet × nu, m) of each controlled joint on each foot.
 
         A foot's joints are the controlled joints next to its body (its own joint, or those
         hanging from it).  A joint turning about the foot's x axis tips the sole over its long
@@ -189,16 +217,22 @@ class ContactRobot:
                 joint = pm.joints[joint_id]
                 jdata = joint.createData()
                 joint.calc(jdata, np.zeros(joint.nq))
-                axis = foot_rotation.T @ data.oMi[joint_id].rotation @ np.array(jdata.S).reshape(6)[3:]
-                levers[c, j] = abs(axis[0]) * contact.spec.half_width + abs(axis[1]) * contact.spec.half_length
+                axis = foot_rotation.T @ data.oMi[joint_id].rotation @ np.array(
+                    jdata.S).reshape(6)[3:]
+                levers[c, j] = abs(axis[0]) * contact.spec.half_width + abs(
+                    axis[1]) * contact.spec.half_length
         return levers
 
     def controller_state(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """Controller state (nx,) of a full state (nq,), (nv,)."""
+        """Return controller state (nx,) of a full state (nq,), (nv,)."""
         return np.concatenate([q[self.q_index], v[self.v_index]])
 
     def full_configuration(self, joint_positions: np.ndarray) -> np.ndarray:
-        """Full configuration (nq,) with the base at its neutral pose and these joint positions (nu,)."""
+        """
+        Full configuration (nq,) with the base.
+
+        At its neutral pose and these joint positions (nu,).
+        """
         q = self.q_neutral.copy()
         q[self.q_index] = joint_positions
         return q
@@ -214,31 +248,45 @@ class ContactRobot:
         return self.frame_height(self.spec.push_frame)
 
     def table_heights(self) -> tuple[float, ...]:
-        """The model file's push heights (m), 'head' replaced by the head height."""
-        return tuple(self.head_height() if h == "head" else float(h) for h in self.spec.push_heights)
+        """Return the model file's push heights (m), 'head' replaced by the head height."""
+        return tuple(self.head_height() if h == 'head' else float(h)
+                     for h in self.spec.push_heights)
 
     def push_point(self, height: float) -> PushPoint:
-        """The body point at ``height`` on the push chain (from the push contact up to the push frame).
+        """
+        Return the body point at ``height``.
+
+        On the push chain (from the push contact up to the push frame).
 
         The push acts on the highest body of the chain that reaches down to that height, at the
         point of the chain's centre line that sits at that height when upright.
         """
         top = self.head_height()
         if not (0.0 <= height <= top + 1e-9):
-            raise ModelError(f"{self.spec.path}: push height {height:.4f} m is outside the body (0 to {top:.4f} m)")
+            raise ModelError(
+                f'{self.spec.path}: push height {height:.4f} m is outside the body (0 to '
+                f'{top:.4f} m)'
+            )
         data = self.pin_model.createData()
         pin.forwardKinematics(self.pin_model, data, self.q_neutral)
         for segment in reversed(self._push_chain(data)):
             low, high = segment.low[2], segment.high[2]
             if high - low > 1e-12 and low <= height + 1e-12:
-                world = segment.low + (min(height, high) - low) / (high - low) * (segment.high - segment.low)
+                world = segment.low + (min(height, high) - low) / (high - low) * (segment.high -
+                                                                                  segment.low)
                 local = np.asarray(data.oMi[segment.joint_id].actInv(world), dtype=float)
-                return PushPoint(segment.joint_id, self._body_name(segment.joint_id), local, float(height))
-        raise ModelError(f"{self.spec.path}: no body of the push chain reaches height {height:.4f} m")
+                return PushPoint(segment.joint_id, self._body_name(segment.joint_id), local,
+                                 float(height))
+        raise ModelError(
+            f'{self.spec.path}: no body of the push chain reaches height {height:.4f} m')
 
     def push_chain_joints(self) -> tuple[str, ...]:
-        """The controlled joints on the push chain (from the push contact up to the push frame), in
-        joint order: the lateral model's left leg and waist, the sagittal model's ankle and hip."""
+        """
+        Return the controlled joints.
+
+        On the push chain (from the push contact up to the push frame), in joint order: the lateral
+        model's left leg and waist, the sagittal model's ankle and hip.
+        """
         pm = self.pin_model
 
         def ancestors(joint: int) -> set[int]:
@@ -250,23 +298,31 @@ class ContactRobot:
 
         contact = self.contact(self.spec.push_contact).joint_id
         top = pm.frames[self._frame_id(self.spec.push_frame)].parentJoint
-        path = ancestors(contact) ^ ancestors(top)  # the joints below the common body, on either side
+        path = ancestors(contact) ^ ancestors(
+            top)  # the joints below the common body, on either side
         return tuple(name for name in self.joint_names if pm.getJointId(name) in path)
 
     def push_segments(self) -> tuple[tuple[int, float, float], ...]:
-        """The bodies of the push chain with the upright heights they cover, bottom first:
-        (joint id, lowest height, highest height) of every piece that rises (m)."""
+        """
+        Return the bodies of the push chain with the upright heights they cover, bottom first.
+
+        (joint id, lowest height, highest height) of every piece that rises (m).
+        """
         data = self.pin_model.createData()
         pin.forwardKinematics(self.pin_model, data, self.q_neutral)
-        return tuple((s.joint_id, float(s.low[2]), float(s.high[2])) for s in self._push_chain(data)
-                     if s.high[2] - s.low[2] > 1e-9)
+        return tuple((s.joint_id, float(s.low[2]), float(s.high[2]))
+                     for s in self._push_chain(data) if s.high[2] - s.low[2] > 1e-9)
 
     def line_miss(self, point: PushPoint, force_world: np.ndarray) -> float:
-        """Distance (m) of a body point at upright from the line of action of a push at its height:
-        the line through ``sole_origin + (0, 0, height)`` along the horizontal force (3,)."""
+        """
+        Distance (m) of a body point at upright from the line of action of a push at its height.
+
+        The line through ``sole_origin + (0, 0, height)`` along the horizontal force (3,).
+        """
         data = self.pin_model.createData()
         pin.forwardKinematics(self.pin_model, data, self.q_neutral)
-        offset = data.oMi[point.joint_id].act(point.local_point) - self.sole_origin - [0.0, 0.0, point.height]
+        offset = data.oMi[point.joint_id].act(
+            point.local_point) - self.sole_origin - [0.0, 0.0, point.height]
         along = np.asarray(force_world, dtype=float) / np.linalg.norm(force_world)
         return float(np.linalg.norm(offset - (offset @ along) * along))
 
@@ -285,16 +341,18 @@ class ContactRobot:
         up, down = ancestors(contact.joint_id), ancestors(top_frame.parentJoint)
         common = next(j for j in up if j in down)
         up = up[:up.index(common)]                    # contact side, from the foot upwards
-        down = list(reversed(down[:down.index(common)]))  # head side, from the common body down to the head
+        down = list(reversed(
+            down[:down.index(common)]))  # head side, from the common body down to the head
         points = [np.asarray(data.oMi[contact.joint_id].act(contact.placement.translation))]
         bodies = []
         for joint in up:                              # leave each body through its own joint
             points.append(np.asarray(data.oMi[joint].translation))
             bodies.append(joint)
-        for joint in down:                            # the common body, then each body below the head
+        for joint in down:  # the common body, then each body below the head
             points.append(np.asarray(data.oMi[joint].translation))
             bodies.append(pm.parents[joint])
-        points.append(np.asarray(data.oMi[top_frame.parentJoint].act(top_frame.placement.translation)))
+        points.append(
+            np.asarray(data.oMi[top_frame.parentJoint].act(top_frame.placement.translation)))
         bodies.append(top_frame.parentJoint)
         segments = []
         for joint, a, b in zip(bodies, points, points[1:]):
@@ -304,7 +362,7 @@ class ContactRobot:
 
     def _frame_id(self, frame: str) -> int:
         if not self.pin_model.existFrame(frame):
-            raise ModelError(f"{self.spec.path}: no frame named {frame!r} in {self.spec.urdf}")
+            raise ModelError(f'{self.spec.path}: no frame named {frame!r} in {self.spec.urdf}')
         return self.pin_model.getFrameId(frame)
 
     def _body_name(self, joint_id: int) -> str:
@@ -315,15 +373,16 @@ class ContactRobot:
 
 
 def _base_model(spec: ModelSpec) -> tuple[pin.Model, int]:
-    """The base joints as a Pinocchio model and the frame its last joint carries."""
+    """Return the base joints as a Pinocchio model and the frame its last joint carries."""
     base = pin.Model()
     parent = 0
     placement = pin.SE3(np.eye(3), np.array(spec.base_origin))
     for joint in spec.base_joints:
-        parent = base.addJoint(parent, _BASE_JOINT_MODELS[joint.kind](*joint.axis), placement, joint.name)
+        parent = base.addJoint(parent, _BASE_JOINT_MODELS[joint.kind](*joint.axis), placement,
+                               joint.name)
         base.appendBodyToJoint(parent, pin.Inertia.Zero(), pin.SE3.Identity())
         placement = pin.SE3.Identity()
-    frame = base.addFrame(pin.Frame("base", parent, 0, placement, pin.FrameType.OP_FRAME))
+    frame = base.addFrame(pin.Frame('base', parent, 0, placement, pin.FrameType.OP_FRAME))
     return base, frame
 
 
@@ -331,17 +390,18 @@ def load_robot(path: str | Path) -> ContactRobot:
     """Load and validate a model file and its URDF; errors name the file and the problem."""
     spec = load_spec(path)
     if not spec.urdf.is_file():
-        raise ModelError(f"{spec.path}: URDF {spec.urdf} not found")
+        raise ModelError(f'{spec.path}: URDF {spec.urdf} not found')
     try:
         urdf_model = pin.buildModelFromUrdf(str(spec.urdf))
     except (RuntimeError, ValueError) as exc:
-        raise ModelError(f"{spec.urdf}: cannot parse URDF: {exc}") from exc
+        raise ModelError(f'{spec.urdf}: cannot parse URDF: {exc}') from exc
     if urdf_model.nq != urdf_model.nv or urdf_model.nq != urdf_model.njoints - 1:
-        raise ModelError(f"{spec.urdf}: every joint must be a single revolute or prismatic joint")
+        raise ModelError(f'{spec.urdf}: every joint must be a single revolute or prismatic joint')
     movable = set(urdf_model.names[1:])
     if set(spec.joints) != movable:
-        raise ModelError(f"{spec.path}: joints {list(spec.joints)} must be exactly the URDF's movable joints "
-                         f"{sorted(movable)}")
+        raise ModelError(
+            f"{spec.path}: joints {list(spec.joints)} must be exactly the URDF's movable joints "
+            f'{sorted(movable)}')
     base, frame = _base_model(spec)
     model = pin.appendModel(base, urdf_model, frame, pin.SE3.Identity())
     model.name = urdf_model.name
@@ -356,9 +416,10 @@ def load_robot(path: str | Path) -> ContactRobot:
     effort = np.array(model.effortLimit)[v_index]
     for name, lo, hi, eff in zip(spec.joints, lower, upper, effort):
         if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
-            raise ModelError(f"{spec.urdf}: joint {name!r} needs finite position limits lower < upper")
+            raise ModelError(
+                f'{spec.urdf}: joint {name!r} needs finite position limits lower < upper')
         if not (np.isfinite(eff) and eff > 0):
-            raise ModelError(f"{spec.urdf}: joint {name!r} needs a positive effort limit")
+            raise ModelError(f'{spec.urdf}: joint {name!r} needs a positive effort limit')
     stiffness, damping = np.zeros(len(spec.joints)), np.zeros(len(spec.joints))
     for spring in spec.springs:
         index = spec.joints.index(spring.joint)
@@ -366,14 +427,16 @@ def load_robot(path: str | Path) -> ContactRobot:
     contacts = []
     for c in spec.contacts:
         if not model.existFrame(c.frame):
-            raise ModelError(f"{spec.path}: contact {c.name!r}: no frame {c.frame!r} in {spec.urdf}")
+            raise ModelError(
+                f'{spec.path}: contact {c.name!r}: no frame {c.frame!r} in {spec.urdf}')
         frame = model.frames[model.getFrameId(c.frame)]
         contacts.append(Contact(c, model.getFrameId(c.frame), frame.parentJoint, frame.placement))
-    robot = ContactRobot(
-        spec=spec, pin_model=model, checksum=file_checksum(spec.urdf), spec_checksum=file_checksum(spec.path),
-        joint_names=spec.joints, q_index=q_index, v_index=v_index, position_lower=lower, position_upper=upper,
-        effort_limit=effort, stiffness=stiffness, damping=damping, contacts=tuple(contacts),
-        q_neutral=np.array(pin.neutral(model)),
-    )
+    robot = ContactRobot(spec=spec, pin_model=model, checksum=file_checksum(spec.urdf),
+                         spec_checksum=file_checksum(spec.path), joint_names=spec.joints,
+                         q_index=q_index, v_index=v_index, position_lower=lower,
+                         position_upper=upper, effort_limit=effort, stiffness=stiffness,
+                         damping=damping, contacts=tuple(contacts),
+                         q_neutral=np.array(pin.neutral(model)),
+                         )
     robot.push_point(robot.head_height())  # validates the push frame and chain
     return robot

@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from enum import Enum
-
-import numpy as np
+import math
 
 from balance_ros.core.errors import ConfigError
+import numpy as np
 
 IMPULSE_DURATION = 0.1
 """Duration (s) of an impulsive push (paper, section II-C)."""
@@ -17,13 +16,14 @@ IMPULSE_DURATION = 0.1
 class PushKind(str, Enum):
     """Impulsive pushes are sized in N·s and last IMPULSE_DURATION; constant pushes in N."""
 
-    IMPULSE = "impulse"
-    CONSTANT = "constant"
+    IMPULSE = 'impulse'
+    CONSTANT = 'constant'
 
 
 @dataclass(frozen=True)
 class Push:
-    """A horizontal push.
+    """
+    A horizontal push.
 
     ``size`` is N·s for an impulse, N for a constant push; ``height`` is metres above the
     ground; ``direction`` α is radians, 0 forward (+x), clockwise seen from above positive.
@@ -39,9 +39,9 @@ class Push:
 
     def __post_init__(self) -> None:
         if not all(math.isfinite(v) for v in (self.size, self.height, self.direction, self.start)):
-            raise ConfigError(f"push has a non-finite field: {self}")
+            raise ConfigError(f'push has a non-finite field: {self}')
         if self.size < 0:
-            raise ConfigError(f"push size must be >= 0 (use direction for sign): {self}")
+            raise ConfigError(f'push size must be >= 0 (use direction for sign): {self}')
 
     @property
     def length(self) -> float:
@@ -54,17 +54,21 @@ class Push:
         return self.size / IMPULSE_DURATION if self.kind is PushKind.IMPULSE else self.size
 
     def world_force(self) -> np.ndarray:
-        """The force vector in the world frame while the push acts."""
+        """Return the force vector in the world frame while the push acts."""
         return direction_vector(self.direction) * self.force
 
 
 def direction_vector(direction: float) -> np.ndarray:
-    """Unit horizontal vector of a push direction (0 forward, clockwise from above positive)."""
+    """
+    Return unit horizontal vector.
+
+    Of a push direction (0 forward, clockwise from above positive).
+    """
     return np.array([math.cos(direction), -math.sin(direction), 0.0])
 
 
 def signed_push(kind: PushKind, signed_size: float, height: float, **kwargs: float) -> Push:
-    """A sagittal-plane push from a signed size: positive forward, negative backward."""
+    """Return a sagittal-plane push from a signed size: positive forward, negative backward."""
     direction = 0.0 if signed_size >= 0 else math.pi
     return Push(kind, abs(signed_size), height, direction, **kwargs)
 
@@ -75,6 +79,7 @@ def force_profile(pushes: list[Push], period: float, n_periods: int) -> np.ndarr
     starts = np.arange(n_periods) * period
     for push in pushes:
         begin, end = push.start, push.start + push.length
-        overlap = np.clip(np.minimum(starts + period, end) - np.maximum(starts, begin), 0.0, period)
+        overlap = np.clip(
+            np.minimum(starts + period, end) - np.maximum(starts, begin), 0.0, period)
         profile += np.outer(push.world_force(), overlap / period)
     return profile

@@ -1,4 +1,5 @@
-"""Robot models loaded from URDF through Pinocchio.
+"""
+Robot models loaded from URDF through Pinocchio.
 
 The URDF is the only copy of a model's masses, geometry and joint limits: every other
 module reads them from the :class:`RobotModel` built here.  Joint counts are never
@@ -7,14 +8,13 @@ hard-coded; a model is any fixed-base chain or tree of one-degree-of-freedom joi
 
 from __future__ import annotations
 
-import hashlib
 from dataclasses import dataclass
+import hashlib
 from pathlib import Path
 
+from balance_ros.core.errors import ModelError
 import numpy as np
 import pinocchio as pin
-
-from balance_ros.core.errors import ModelError
 
 GRAVITY = 9.81
 """Gravity magnitude (m/s²) used by every model."""
@@ -55,12 +55,12 @@ class RobotModel:
 
     @property
     def nq(self) -> int:
-        """Number of joint positions (equal to the number of velocities)."""
+        """Return the number of joint positions (equal to the number of velocities)."""
         return len(self.joint_names)
 
     @property
     def nu(self) -> int:
-        """Number of efforts (every joint is actuated)."""
+        """Return the number of efforts (every joint is actuated)."""
         return self.nq
 
     @property
@@ -71,8 +71,8 @@ class RobotModel:
     @property
     def state_names(self) -> tuple[str, ...]:
         """State order: every joint's position, then every joint's velocity."""
-        return tuple(f"{j}.position" for j in self.joint_names) + tuple(
-            f"{j}.velocity" for j in self.joint_names
+        return tuple(f'{j}.position' for j in self.joint_names) + tuple(
+            f'{j}.velocity' for j in self.joint_names
         )
 
     @property
@@ -92,7 +92,8 @@ class RobotModel:
         return self.upright_frame_height(self.push_frame)
 
     def push_point(self, height: float) -> PushPoint:
-        """The body point at ``height`` above the ground (upright) on the chain to the head.
+        """
+        Return the body point at ``height`` above the ground (upright) on the chain to the head.
 
         The push acts on the most distal link of the root-to-head chain whose joint lies at
         or below that height, at the point that sits at that height when upright.
@@ -100,7 +101,8 @@ class RobotModel:
         top = self.head_height()
         if not (0.0 <= height <= top + 1e-9):
             raise ModelError(
-                f"{self.urdf_path}: push height {height:.4f} m is outside the body (0 to {top:.4f} m)"
+                f'{self.urdf_path}: push height {height:.4f} m is outside the body (0 to '
+                f'{top:.4f} m)'
             )
         data = self.pin_model.createData()
         pin.forwardKinematics(self.pin_model, data, np.zeros(self.nq))
@@ -115,7 +117,8 @@ class RobotModel:
                 local = data.oMi[jid].actInv(world_point)
                 link = self._link_of_joint(jid)
                 return PushPoint(jid, link, np.asarray(local, dtype=float), float(height))
-        raise ModelError(f"{self.urdf_path}: no link of the head chain lies at height {height:.4f} m")
+        raise ModelError(
+            f'{self.urdf_path}: no link of the head chain lies at height {height:.4f} m')
 
     @property
     def foot_joint_mask(self) -> np.ndarray:
@@ -128,11 +131,12 @@ class RobotModel:
 
     @property
     def weight(self) -> float:
-        """Body weight (N)."""
+        """Body weight, in N."""
         return self.total_mass * GRAVITY
 
     def foot_limits(self, friction_coefficient: float = 1.0) -> FootLimits:
-        """Physical foot whose CoP bound is the root joints' torque cap at body weight.
+        """
+        Physical foot whose CoP bound is the root joints' torque cap at body weight.
 
         The paper caps the ankle torque "to prevent the foot from tilting": that cap divided by
         body weight is the distance from the ankle to the edge of the sole.
@@ -157,17 +161,17 @@ def file_checksum(path: Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
-def load_model(urdf_path: str | Path, push_frame: str = "head") -> RobotModel:
+def load_model(urdf_path: str | Path, push_frame: str = 'head') -> RobotModel:
     """Load and validate a fixed-base URDF of one-degree-of-freedom joints."""
     path = Path(urdf_path)
     if not path.is_file():
-        raise ModelError(f"{path}: URDF file not found")
+        raise ModelError(f'{path}: URDF file not found')
     try:
         pin_model = pin.buildModelFromUrdf(str(path))
     except (RuntimeError, ValueError) as exc:
-        raise ModelError(f"{path}: cannot parse URDF: {exc}") from exc
+        raise ModelError(f'{path}: cannot parse URDF: {exc}') from exc
     if pin_model.nq != pin_model.nv or pin_model.nq != pin_model.njoints - 1:
-        raise ModelError(f"{path}: every joint must be a single revolute or prismatic joint")
+        raise ModelError(f'{path}: every joint must be a single revolute or prismatic joint')
     lower = np.array(pin_model.lowerPositionLimit, dtype=float)
     upper = np.array(pin_model.upperPositionLimit, dtype=float)
     effort = np.array(pin_model.effortLimit, dtype=float)

@@ -1,1 +1,5 @@
-"""Offline optimisation: rollouts with gradients, equilibria, LQR, gain optimisation, benchmarks."""
+"""
+Offline optimisation: rollouts with gradients, equilibria, LQR, gain optimisation.
+
+Benchmarks.
+"""

@@ -1,4 +1,5 @@
-"""Discrete LQR on the constraint manifold of a robot standing on its feet.
+"""
+Discrete LQR on the constraint manifold of a robot standing on its feet.
 
 With both feet on the ground the lateral chain is closed: 7 joints, but only 4 degrees of
 freedom.  The controller's state x (joint positions and velocities, nx = 2·nu) is therefore
@@ -16,23 +17,24 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
+from balance_ros.core.dynamics.contact import ContactDynamics, ContactState
+from balance_ros.core.model.robot import PushPoint
+from balance_ros.core.optimization.statics import Equilibrium
 import numpy as np
 import pinocchio as pin
 import scipy.linalg
 
-from balance_ros.core.dynamics.contact import ContactDynamics, ContactState
-from balance_ros.core.model.robot import PushPoint
-from balance_ros.core.optimization.statics import Equilibrium
-
 DIFFERENCE_STEP = 1e-6
 """Central-difference step in the reduced coordinates (rad, m, rad/s, m/s) and efforts (N, N·m)."""
 NULL_SPACE_TOLERANCE = 1e-9
-"""Singular values of the contact Jacobian below this (relative to the largest) span its null space."""
+"""Singular values of the contact Jacobian below this (relative to the largest) span its null
+space."""
 
 
 @dataclass(frozen=True)
 class Linearization:
-    """The control-period map linearised on the constraint manifold: z⁺ = A z + B Δu.
+    """
+    The control-period map linearised on the constraint manifold: z⁺ = A z + B Δu.
 
     ``basis`` N (nv × r), ``joint_map`` C (nx × 2r) from z to the controller state's deviation.
     """
@@ -53,9 +55,14 @@ def motion_basis(dynamics: ContactDynamics, state: ContactState) -> np.ndarray:
     return vt[rank:].T
 
 
-def advance(dynamics: ContactDynamics, state: ContactState, efforts: np.ndarray, force_world: np.ndarray,
-            point: PushPoint | None, dt: float, steps: int) -> ContactState:
-    """The state after ``steps`` physics steps of ``dt`` under held efforts and a constant push."""
+def advance(dynamics: ContactDynamics, state: ContactState, efforts: np.ndarray,
+            force_world: np.ndarray, point: PushPoint | None, dt: float,
+            steps: int) -> ContactState:
+    """
+    Return the state after ``steps`` physics steps of ``dt``.
+
+    Under held efforts and a constant push.
+    """
     for _ in range(steps):
         state = dynamics.step(state, efforts, force_world, point, dt).state
     return state
@@ -63,16 +70,19 @@ def advance(dynamics: ContactDynamics, state: ContactState, efforts: np.ndarray,
 
 def linearize(dynamics: ContactDynamics, equilibrium: Equilibrium, force_world: np.ndarray,
               point: PushPoint | None, physics_dt: float, substeps: int) -> Linearization:
-    """A, B of the control-period map at an equilibrium under its constant push."""
+    """Return A, B of the control-period map at an equilibrium under its constant push."""
     robot, model = dynamics.robot, dynamics.robot.pin_model
     rest = equilibrium.state
     basis = motion_basis(dynamics, rest)
     r = basis.shape[1]
-    nominal = advance(dynamics, rest, equilibrium.efforts, force_world, point, physics_dt, substeps)
+    nominal = advance(dynamics, rest, equilibrium.efforts, force_world, point, physics_dt,
+                      substeps)
 
     def reduced_next(dz: np.ndarray, du: np.ndarray) -> np.ndarray:
-        start = replace(rest, q=np.array(pin.integrate(model, rest.q, basis @ dz[:r])), v=basis @ dz[r:])
-        end = advance(dynamics, start, equilibrium.efforts + du, force_world, point, physics_dt, substeps)
+        start = replace(rest, q=np.array(pin.integrate(model, rest.q, basis @ dz[:r])),
+                        v=basis @ dz[r:])
+        end = advance(dynamics, start, equilibrium.efforts + du, force_world, point, physics_dt,
+                      substeps)
         dq = np.array(pin.difference(model, nominal.q, end.q))
         return np.concatenate([basis.T @ dq, basis.T @ (end.v - nominal.v)])
 
@@ -93,14 +103,20 @@ def linearize(dynamics: ContactDynamics, equilibrium: Equilibrium, force_world: 
 
 
 def lqr_gains(dynamics: ContactDynamics, equilibrium: Equilibrium, force_world: np.ndarray,
-              point: PushPoint | None, effort_scales: tuple[float, ...] | None = None) -> np.ndarray:
-    """K (nu × nx) of u = u_d − K(x − x_d) minimising Σ T(ΔxᵀQΔx + ΔuᵀRΔu) (model file's T, Q, R;
-    R's diagonal scaled per effort by ``effort_scales``, e.g. to seed another basin)."""
+              point: PushPoint | None,
+              effort_scales: tuple[float, ...] | None = None) -> np.ndarray:
+    """
+    K (nu × nx) of u = u_d − K(x − x_d) minimising Σ T(ΔxᵀQΔx + ΔuᵀRΔu).
+
+    (model file's T, Q, R; R's diagonal scaled per effort by ``effort_scales``, e.g. to seed
+    another basin).
+    """
     spec = dynamics.robot.spec
     lin = linearize(dynamics, equilibrium, force_world, point, spec.physics_dt, spec.substeps)
     period = spec.control_period
     q = period * lin.joint_map.T @ np.diag(spec.state_weight) @ lin.joint_map
-    scales = np.ones(dynamics.robot.nu) if effort_scales is None else np.asarray(effort_scales, dtype=float)
+    scales = np.ones(dynamics.robot.nu) if effort_scales is None else np.asarray(
+        effort_scales, dtype=float)
     r = period * np.diag(np.asarray(spec.effort_weight) * scales)
     p = scipy.linalg.solve_discrete_are(lin.a, lin.b, q, r)
     reduced = np.linalg.solve(r + lin.b.T @ p @ lin.b, lin.b.T @ p @ lin.a)

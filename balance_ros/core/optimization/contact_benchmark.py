@@ -1,5 +1,8 @@
-"""Recovery benchmark of a contact model (the lateral model): the largest head push each
-controller recovers from, by both criteria, beside the model's reference limits.
+"""
+Recovery benchmark of a contact model (the lateral model).
+
+The largest head push each controller recovers from, by both criteria, beside the model's reference
+limits.
 
 Controllers of the form u = clip(u_d − K(x − x_d)), from upright rest with the push at t = 0,
 run on the simulation where feet lift and land (:func:`run_contact_loop`) over SETTLE_HORIZON:
@@ -17,33 +20,32 @@ benchmark (:func:`largest_passing`).
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
+import math
 from pathlib import Path
 from typing import Any
-
-import numpy as np
 
 from balance_ros.core.control.contact_loop import judge_contact_run, run_contact_loop
 from balance_ros.core.control.gain_table import GainTable, load_table
 from balance_ros.core.errors import EquilibriumError
-from balance_ros.core.model.push import Push, PushKind, force_profile
+from balance_ros.core.model.push import force_profile, Push, PushKind
 from balance_ros.core.optimization.benchmark import (
-    CRITERIA, RESOLUTION, SETTLE_HORIZON, UPPER, largest_passing, table_build_seconds,
+    CRITERIA, largest_passing, RESOLUTION, SETTLE_HORIZON, table_build_seconds, UPPER,
 )
 from balance_ros.core.optimization.config import load_optimize_config
 from balance_ros.core.optimization.contact_rollout import ContactProblems
+import numpy as np
 
 CASES: dict[str, tuple[PushKind, float]] = {
-    "impulse_left": (PushKind.IMPULSE, -math.pi / 2),
-    "impulse_right": (PushKind.IMPULSE, math.pi / 2),
-    "constant_left": (PushKind.CONSTANT, -math.pi / 2),
-    "constant_right": (PushKind.CONSTANT, math.pi / 2),
+    'impulse_left': (PushKind.IMPULSE, -math.pi / 2),
+    'impulse_right': (PushKind.IMPULSE, math.pi / 2),
+    'constant_left': (PushKind.CONSTANT, -math.pi / 2),
+    'constant_right': (PushKind.CONSTANT, math.pi / 2),
 }
 """Benchmark cases of the lateral model: push kind and direction, at the head."""
-CONTROLLERS = ("lqr_upright", "scheduled")
-SUITE = "suite"
+CONTROLLERS = ('lqr_upright', 'scheduled')
+SUITE = 'suite'
 
 Controller = Callable[[Push], tuple[np.ndarray, np.ndarray, np.ndarray]]
 """(K, x_d, u_d) for a push; raises EquilibriumError when the controller has none."""
@@ -64,8 +66,10 @@ class ContactBench:
         return self.problems.model.head_height()
 
 
-def load_contact_bench(config_path: str | Path, cop_margin: float | None | str = "config") -> ContactBench:
-    """The config's contact model, its shipped tables and the controllers.
+def load_contact_bench(config_path: str | Path,
+                       cop_margin: float | None | str = 'config') -> ContactBench:
+    """
+    Return the config's contact model, its shipped tables and the controllers.
 
     ``cop_margin``: the torque clip's margin ('config': the config's; None: actuator limits only).
     """
@@ -83,12 +87,17 @@ def load_contact_bench(config_path: str | Path, cop_margin: float | None | str =
         found = tables[push.kind].lookup(push.size, push.height, push.direction)
         return found.gains, found.desired, found.u_desired
 
-    margin = config.rollout.cop_margin if cop_margin == "config" else cop_margin
-    return ContactBench(problems, tables, {"lqr_upright": lqr_upright, "scheduled": scheduled}, margin)
+    margin = config.rollout.cop_margin if cop_margin == 'config' else cop_margin
+    return ContactBench(problems, tables, {'lqr_upright': lqr_upright, 'scheduled': scheduled},
+                        margin)
 
 
 def recovers(bench: ContactBench, controller: Controller, push: Push, criterion: str) -> bool:
-    """Whether the controller recovers from the push (at t = 0, from upright rest) by ``criterion``."""
+    """
+    Whether the controller recovers from the push (at t = 0, from upright rest).
+
+    By ``criterion``.
+    """
     problems = bench.problems
     robot = problems.model
     try:
@@ -98,23 +107,31 @@ def recovers(bench: ContactBench, controller: Controller, push: Push, criterion:
     periods = int(round(SETTLE_HORIZON / robot.spec.control_period))
     profile = force_profile([push], robot.spec.control_period, periods)
     run = run_contact_loop(problems.statics.dynamics, gains, desired, effort, profile,
-                           robot.push_point(push.height), problems.statics.upright.state, bench.cop_margin)
+                           robot.push_point(push.height), problems.statics.upright.state,
+                           bench.cop_margin)
     return getattr(judge_contact_run(robot, run), criterion)
 
 
 def suite_recovers(bench: ContactBench, push: Push, criterion: str) -> bool:
-    """Whether the node suite's chain (estimator, scheduler, controller) recovers from the push,
-    started 1 s into the run and followed for SETTLE_HORIZON s."""
+    """
+    Whether the node suite's chain (estimator, scheduler, controller) recovers from the push.
+
+    Started 1 s into the run and followed for SETTLE_HORIZON s.
+    """
     from balance_ros.core.control.closed_loop import run_closed_loop
     from balance_ros.core.io.interfaces import PushWrench
     from balance_ros.core.io.recording import PushRequest
     start = 1.0
-    requests = [PushRequest.of(int(start * 1e9), PushWrench(push.force, push.height, push.direction))]
+    requests = [
+        PushRequest.of(int(start * 1e9), PushWrench(push.force, push.height, push.direction))
+    ]
     if math.isfinite(push.length):
-        requests.append(PushRequest.of(int(round((start + push.length) * 1e9)), PushWrench(0.0, 0.0, 0.0)))
-    run = run_closed_loop(bench.problems.model, bench.tables[PushKind.IMPULSE], bench.tables[PushKind.CONSTANT],
+        requests.append(
+            PushRequest.of(int(round((start + push.length) * 1e9)), PushWrench(0.0, 0.0, 0.0)))
+    run = run_closed_loop(bench.problems.model,
+                          bench.tables[PushKind.IMPULSE], bench.tables[PushKind.CONSTANT],
                           tuple(requests), start + SETTLE_HORIZON, bench.cop_margin)
-    return run.recovered if criterion == "paper" else run.recovered and run.foot_ok
+    return run.recovered if criterion == 'paper' else run.recovered and run.foot_ok
 
 
 def case_limits(bench: ContactBench, case: str, controller: str) -> dict[str, float]:
@@ -123,22 +140,31 @@ def case_limits(bench: ContactBench, case: str, controller: str) -> dict[str, fl
 
     def ok(criterion: str) -> Callable[[float], bool]:
         if controller == SUITE:
-            return lambda size: suite_recovers(bench, Push(kind, size, bench.head, direction), criterion)
-        return lambda size: recovers(bench, bench.controllers[controller], Push(kind, size, bench.head, direction),
-                                     criterion)
+            return lambda size: suite_recovers(bench, Push(kind, size, bench.head, direction),
+                                               criterion)
+        return lambda size: recovers(bench, bench.controllers[controller],
+                                     Push(kind, size, bench.head, direction), criterion)
 
-    return {criterion: largest_passing(ok(criterion), RESOLUTION[kind], UPPER[kind]) for criterion in CRITERIA}
+    return {
+        criterion: largest_passing(ok(criterion), RESOLUTION[kind], UPPER[kind])
+        for criterion in CRITERIA
+    }
 
 
 def run_contact_benchmark(
-    config_path: str | Path, cases: Iterable[str] = tuple(CASES), controllers: Iterable[str] = (*CONTROLLERS, SUITE),
-    progress: Callable[[], None] = lambda: None, cop_margin: float | None | str = "config",
+    config_path: str | Path, cases: Iterable[str] = tuple(CASES),
+    controllers: Iterable[str] = (*CONTROLLERS, SUITE),
+    progress: Callable[[], None] = lambda: None, cop_margin: float | None | str = 'config',
 ) -> dict[str, Any]:
-    """``{case: {controller: {criterion: size}}, "table_build_seconds": s}`` for a contact model."""
+    """
+    ``{case: {controller: {criterion: size}}, "table_build_seconds": s}``.
+
+    For a contact model.
+    """
     cases, controllers = list(cases), list(controllers)
     unknown = (set(cases) - set(CASES)) | (set(controllers) - {*CONTROLLERS, SUITE})
     if unknown:
-        raise ValueError(f"unknown case(s) or controller(s) {sorted(unknown)}")
+        raise ValueError(f'unknown case(s) or controller(s) {sorted(unknown)}')
     bench = load_contact_bench(config_path, cop_margin)
     result: dict[str, Any] = {}
     for case in cases:
@@ -146,5 +172,5 @@ def run_contact_benchmark(
         for controller in controllers:
             result[case][controller] = case_limits(bench, case, controller)
             progress()
-    result["table_build_seconds"] = table_build_seconds(bench.tables.values())
+    result['table_build_seconds'] = table_build_seconds(bench.tables.values())
     return result

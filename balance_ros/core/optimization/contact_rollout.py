@@ -1,4 +1,5 @@
-"""Differentiable closed-loop rollouts of a robot standing on its feet (CasADi, compiled).
+"""
+Differentiable closed-loop rollouts of a robot standing on its feet (CasADi, compiled).
 
 The same physics as :class:`~balance_ros.core.dynamics.contact.ContactDynamics` with every foot
 on the ground: each foot's weld in its own frame with the same Baumgarte terms, solved as
@@ -22,16 +23,14 @@ compatible with the pinned Pinocchio 4.1.  See docs/gradients.md.
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass, field
-
-import casadi as ca
-import numpy as np
-import pinocchio as pin
+import functools
 
 from balance_ros.core.control.contact_loop import judge_contact_run, run_contact_loop
 from balance_ros.core.control.law import control_torque
-from balance_ros.core.dynamics.contact import BAUMGARTE_KD, BAUMGARTE_KP, ContactDynamics, ContactState
+from balance_ros.core.dynamics.contact import (
+    BAUMGARTE_KD, BAUMGARTE_KP, ContactDynamics, ContactState,
+)
 from balance_ros.core.dynamics.symbolic import SymbolicModel
 from balance_ros.core.errors import ConfigError
 from balance_ros.core.model.contact_robot import ContactRobot
@@ -40,16 +39,23 @@ from balance_ros.core.optimization.constrained_lqr import linearize, lqr_gains, 
 from balance_ros.core.optimization.evaluation import Verdict
 from balance_ros.core.optimization.rollout import _COMPILED, FOOT_CHECKS
 from balance_ros.core.optimization.statics import Equilibrium, Statics
+import casadi as ca
+import numpy as np
 
 ROW_TOLERANCE = 1e-9
-"""A weld row whose Jacobian has no entry above this (any posture's motion leaves it at zero) is dropped."""
+"""A weld row whose Jacobian has no entry above this (any posture's motion leaves it at zero) is
+dropped."""
 SMOOTH = 1e-9
 """Smoothing (N², N²m²) inside the square roots of the friction and centre-of-pressure margins."""
 
 
 @dataclass(frozen=True)
 class ContactRolloutSettings:
-    """Horizon and penalty weights of the optimiser's rollouts (timing and cost: the model file)."""
+    """
+    Horizon and penalty weights.
+
+    Of the optimiser's rollouts (timing and cost: the model file).
+    """
 
     horizon: float = 4.0
     limit_penalty: float = 1.0e4
@@ -72,7 +78,8 @@ def weld_rows(robot: ContactRobot) -> dict[str, np.ndarray]:
     for contact in robot.contacts:
         used = np.zeros(6, dtype=bool)
         for scale in (0.0, 0.3):  # upright and a random posture, so no row is zero by coincidence
-            q = robot.full_configuration(scale * rng.uniform(robot.position_lower, robot.position_upper))
+            q = robot.full_configuration(scale *
+                                         rng.uniform(robot.position_lower, robot.position_upper))
             jacobian = dynamics.contact_jacobian(q, frozenset({contact.name}))
             used |= np.max(np.abs(jacobian), axis=1) > ROW_TOLERANCE
         rows[contact.name] = np.flatnonzero(used)
@@ -81,7 +88,8 @@ def weld_rows(robot: ContactRobot) -> dict[str, np.ndarray]:
 
 @dataclass(eq=False)
 class ContactRolloutFactory:
-    """Compiled rollouts of u = clip(u_d − K(x − x_d)) for one contact robot and settings.
+    """
+    Compiled rollouts of u = clip(u_d − K(x − x_d)) for one contact robot and settings.
 
     A rollout's state s is the full (q, v) followed by each foot's last measured normal force
     (the input of the per-foot clip), n_s = 2·nv + n_feet.
@@ -95,7 +103,10 @@ class ContactRolloutFactory:
         self._sym = SymbolicModel(self.robot)
         self._rows = weld_rows(self.robot)
         standing = ContactDynamics(self.robot).standing_state()
-        self._anchors = {name: (np.array(a.rotation), np.array(a.translation)) for name, a in standing.anchors}
+        self._anchors = {
+            name: (np.array(a.rotation), np.array(a.translation))
+            for name, a in standing.anchors
+        }
         self._levers = self.robot.foot_levers()
 
     @property
@@ -112,9 +123,12 @@ class ContactRolloutFactory:
                 translation + rotation @ ca.DM(np.array(placement.translation)))
 
     def welds(self, q: ca.SX, v: ca.SX) -> tuple[ca.SX, ca.SX, dict[str, tuple[int, np.ndarray]]]:
-        """Every foot's weld rows stacked: the Jacobian (n_λ × nv) of the foot twists (foot
-        frame), the wanted constraint acceleration (n_λ,) −K_p e − K_d J v − J̇ v (Baumgarte), and
-        each foot's (offset, rows) in the stack."""
+        """
+        Every foot's weld rows stacked.
+
+        The Jacobian (n_λ × nv) of the foot twists (foot frame), the wanted constraint acceleration
+        (n_λ,) −K_p e − K_d J v − J̇ v (Baumgarte), and each foot's (offset, rows) in the stack.
+        """
         world = self._sym.world_transforms(q)
         jacobians, targets, slices = [], [], {}
         offset = 0
@@ -159,7 +173,8 @@ class ContactRolloutFactory:
                            point: ca.SX) -> ca.SX:
         robot = self.robot
         tau = ca.SX.zeros(robot.nv)
-        passive = -ca.DM(robot.stiffness) * q[robot.q_index.tolist()] - ca.DM(robot.damping) * v[robot.v_index.tolist()]
+        passive = -ca.DM(robot.stiffness) * q[robot.q_index.tolist()] - ca.DM(
+            robot.damping) * v[robot.v_index.tolist()]
         for i, index in enumerate(robot.v_index):
             tau[int(index)] = efforts[i] + passive[i]
         rotation, translation = self._sym.world_transforms(q)[push_joint - 1]
@@ -168,32 +183,44 @@ class ContactRolloutFactory:
 
     @functools.cache
     def acceleration_function(self, push_joint: int) -> ca.Function:
-        """(q, v, u, force, point) -> (a, wrenches 6 × n_feet): for checks against ContactDynamics."""
+        """
+        (q, v, u, force, point) -> (a, wrenches 6 × n_feet).
+
+        For checks against ContactDynamics.
+        """
         robot = self.robot
-        q, v, u = ca.SX.sym("q", robot.nv), ca.SX.sym("v", robot.nv), ca.SX.sym("u", robot.nu)
-        force, point = ca.SX.sym("force", 3), ca.SX.sym("point", 3)
-        a, wrenches = self.accelerations(q, v, self._generalized_force(q, v, u, force, push_joint, point))
-        return ca.Function("contact_acceleration", [q, v, u, force, point],
+        q, v, u = ca.SX.sym('q', robot.nv), ca.SX.sym('v', robot.nv), ca.SX.sym('u', robot.nu)
+        force, point = ca.SX.sym('force', 3), ca.SX.sym('point', 3)
+        a, wrenches = self.accelerations(
+            q, v, self._generalized_force(q, v, u, force, push_joint, point))
+        return ca.Function('contact_acceleration', [q, v, u, force, point],
                            [a, ca.horzcat(*[wrenches[c.name] for c in robot.contacts])])
 
-    # --- one control period -----------------------------------------------------------------------
+    # --- one control period ----------------------------------------------------------------------
     @functools.cache
     def period_function(self, push_joint: int) -> ca.Function:
-        """(s, K, x_d, u_d, force, point) -> (s', cost, limits, foot, u, margins (4,)) over one period."""
+        """
+        Map one period.
+
+        (s, K, x_d, u_d, force, point) -> (s', cost, limits, foot, u, margins (4,)) over one
+        period.
+        """
         robot, spec, st = self.robot, self.robot.spec, self.settings
         nv, n_feet = robot.nv, len(robot.contacts)
-        s = ca.SX.sym("s", self.state_size)
-        gains, desired = ca.SX.sym("K", robot.nu, robot.nx), ca.SX.sym("xd", robot.nx)
-        desired_effort = ca.SX.sym("ud", robot.nu)
-        force, point = ca.SX.sym("force", 3), ca.SX.sym("point", 3)
+        s = ca.SX.sym('s', self.state_size)
+        gains, desired = ca.SX.sym('K', robot.nu, robot.nx), ca.SX.sym('xd', robot.nx)
+        desired_effort = ca.SX.sym('ud', robot.nu)
+        force, point = ca.SX.sym('force', 3), ca.SX.sym('point', 3)
         q, v, normals = s[:nv], s[nv:2 * nv], s[2 * nv:]
-        q_s, v_s, u_s = ca.SX.sym("q", nv), ca.SX.sym("v", nv), ca.SX.sym("u", robot.nu)
-        a_s, wrench_s = self.accelerations(q_s, v_s, self._generalized_force(q_s, v_s, u_s, force, push_joint, point))
-        step = ca.Function("contact_step", [q_s, v_s, u_s, force, point],
+        q_s, v_s, u_s = ca.SX.sym('q', nv), ca.SX.sym('v', nv), ca.SX.sym('u', robot.nu)
+        a_s, wrench_s = self.accelerations(
+            q_s, v_s, self._generalized_force(q_s, v_s, u_s, force, push_joint, point))
+        step = ca.Function('contact_step', [q_s, v_s, u_s, force, point],
                            [a_s, ca.horzcat(*[wrench_s[c.name] for c in robot.contacts])])
         x = ca.vertcat(q[robot.q_index.tolist()], v[robot.v_index.tolist()])
         bounds = self._bounds(normals)
-        u = control_torque(gains, x, desired, bounds, ca.fmin, ca.fmax, desired_effort=desired_effort)
+        u = control_torque(gains, x, desired, bounds, ca.fmin, ca.fmax,
+                           desired_effort=desired_effort)
         error, du = x - desired, u - desired_effort
         cost = spec.control_period * (ca.dot(error, ca.DM(spec.state_weight) * error)
                                       + ca.dot(du, ca.DM(spec.effort_weight) * du))
@@ -210,15 +237,21 @@ class ContactRolloutFactory:
             v = v + spec.physics_dt * a
             q = q + spec.physics_dt * v
         joints = q[robot.q_index.tolist()]
-        limits = spec.control_period * ca.sumsqr(ca.fmax(joints - ca.DM(robot.position_upper), 0)
-                                                 + ca.fmax(ca.DM(robot.position_lower) - joints, 0))
-        return ca.Function(
-            f"contact_period_{push_joint}", [s, gains, desired, desired_effort, force, point],
-            [ca.vertcat(q, v, *fz), cost, limits, foot, u, margins],
-            ["s", "K", "xd", "ud", "force", "point"], ["s_next", "cost", "limits", "foot", "u", "margins"])
+        limits = spec.control_period * ca.sumsqr(
+            ca.fmax(joints - ca.DM(robot.position_upper), 0) +
+            ca.fmax(ca.DM(robot.position_lower) - joints, 0))
+        return ca.Function(f'contact_period_{push_joint}',
+                           [s, gains, desired, desired_effort, force, point],
+                           [ca.vertcat(q, v, *fz), cost, limits, foot, u, margins],
+                           ['s', 'K', 'xd', 'ud', 'force', 'point'],
+                           ['s_next', 'cost', 'limits', 'foot', 'u', 'margins'])
 
     def _bounds(self, normals: ca.SX) -> ca.SX:
-        """The per-foot clip of :func:`law.foot_bounds`, in CasADi (feet never lift here)."""
+        """
+        Return the per-foot clip of :func:`law.foot_bounds`.
+
+        In CasADi (feet never lift here).
+        """
         limit = ca.DM(self.robot.effort_limit)
         margin = self.settings.cop_margin
         if margin is None:
@@ -229,8 +262,11 @@ class ContactRolloutFactory:
 
     @staticmethod
     def _foot_excess(wrench: ca.SX, contact, margin: float) -> ca.SX:
-        """(pull, slip, CoP x, CoP y) excess of a foot's wrench (foot frame) over the foot's
-        bounds times ``margin``; ≤ 0 is fine."""
+        """
+        (pull, slip, CoP x, CoP y) excess.
+
+        Of a foot's wrench (foot frame) over the foot's bounds times ``margin``; ≤ 0 is fine.
+        """
         fz = wrench[2]
         spec = contact.spec
         return ca.vertcat(
@@ -240,62 +276,70 @@ class ContactRolloutFactory:
             ca.sqrt(wrench[3] ** 2 + SMOOTH) - margin * spec.half_width * fz,
         )
 
-    # --- horizons ---------------------------------------------------------------------------------
+    # --- horizons --------------------------------------------------------------------------------
     @functools.cache
     def _horizon(self, push_joint: int) -> ca.Function:
-        return self.period_function(push_joint).mapaccum("horizon", self.settings.periods(self.robot))
+        return self.period_function(push_joint).mapaccum('horizon',
+                                                         self.settings.periods(self.robot))
 
     @functools.cache
     def objective(self, push_joint: int, n_initial: int) -> ca.Function:
-        """Penalised cost over ``n_initial`` rollouts and its gradient in K.
+        """
+        Penalised cost over ``n_initial`` rollouts and its gradient in K.
 
-        Inputs: K (nu × nx), x_d (nx,), u_d (nu,), S0 (n_s × n_initial), force profile (3 × periods),
-        point (3,).  Outputs: J, dJ/dK, paper cost, limit penalty, foot penalty.
+        Inputs: K (nu × nx), x_d (nx,), u_d (nu,), S0 (n_s × n_initial), force profile (3 ×
+        periods), point (3,).  Outputs: J, dJ/dK, paper cost, limit penalty, foot penalty.
         """
         robot, st = self.robot, self.settings
         periods = st.periods(robot)
-        gains, desired = ca.MX.sym("K", robot.nu, robot.nx), ca.MX.sym("xd", robot.nx)
-        desired_effort = ca.MX.sym("ud", robot.nu)
-        starts = ca.MX.sym("S0", self.state_size, n_initial)
-        profile, point = ca.MX.sym("profile", 3, periods), ca.MX.sym("point", 3)
+        gains, desired = ca.MX.sym('K', robot.nu, robot.nx), ca.MX.sym('xd', robot.nx)
+        desired_effort = ca.MX.sym('ud', robot.nu)
+        starts = ca.MX.sym('S0', self.state_size, n_initial)
+        profile, point = ca.MX.sym('profile', 3, periods), ca.MX.sym('point', 3)
         horizon = self._horizon(push_joint)
         cost = limits = foot = 0
         for i in range(n_initial):
-            out = horizon(s=starts[:, i], K=ca.repmat(gains, 1, periods), xd=ca.repmat(desired, 1, periods),
-                          ud=ca.repmat(desired_effort, 1, periods), force=profile, point=ca.repmat(point, 1, periods))
-            cost += ca.sum2(out["cost"])
-            limits += ca.sum2(out["limits"])
-            foot += ca.sum2(out["foot"])
+            out = horizon(s=starts[:, i], K=ca.repmat(gains, 1,
+                                                      periods), xd=ca.repmat(desired, 1, periods),
+                          ud=ca.repmat(desired_effort, 1,
+                                       periods), force=profile, point=ca.repmat(point, 1, periods))
+            cost += ca.sum2(out['cost'])
+            limits += ca.sum2(out['limits'])
+            foot += ca.sum2(out['foot'])
         total = cost + st.limit_penalty * limits + st.foot_penalty * foot
-        return ca.Function(
-            f"contact_objective_{push_joint}_{n_initial}", [gains, desired, desired_effort, starts, profile, point],
-            [total, ca.gradient(total, gains), cost, limits, foot],
-            ["K", "xd", "ud", "S0", "profile", "point"], ["J", "dJ", "cost", "limits", "foot"], _COMPILED)
+        return ca.Function(f'contact_objective_{push_joint}_{n_initial}',
+                           [gains, desired, desired_effort, starts, profile, point],
+                           [total, ca.gradient(total, gains), cost, limits, foot],
+                           ['K', 'xd', 'ud', 'S0', 'profile', 'point'],
+                           ['J', 'dJ', 'cost', 'limits', 'foot'], _COMPILED)
 
     @functools.cache
     def simulator(self, push_joint: int) -> ca.Function:
         """Per-period traces of one bolted-feet rollout (compiled): S, U, margins, costs."""
         robot, st = self.robot, self.settings
         periods = st.periods(robot)
-        gains, desired = ca.MX.sym("K", robot.nu, robot.nx), ca.MX.sym("xd", robot.nx)
-        desired_effort = ca.MX.sym("ud", robot.nu)
-        start = ca.MX.sym("s0", self.state_size)
-        profile, point = ca.MX.sym("profile", 3, periods), ca.MX.sym("point", 3)
-        out = self._horizon(push_joint)(
-            s=start, K=ca.repmat(gains, 1, periods), xd=ca.repmat(desired, 1, periods),
-            ud=ca.repmat(desired_effort, 1, periods), force=profile, point=ca.repmat(point, 1, periods))
+        gains, desired = ca.MX.sym('K', robot.nu, robot.nx), ca.MX.sym('xd', robot.nx)
+        desired_effort = ca.MX.sym('ud', robot.nu)
+        start = ca.MX.sym('s0', self.state_size)
+        profile, point = ca.MX.sym('profile', 3, periods), ca.MX.sym('point', 3)
+        out = self._horizon(push_joint)(s=start, K=ca.repmat(gains, 1, periods),
+                                        xd=ca.repmat(desired, 1, periods),
+                                        ud=ca.repmat(desired_effort, 1, periods), force=profile,
+                                        point=ca.repmat(point, 1, periods))
         return ca.Function(
-            f"contact_simulate_{push_joint}", [gains, desired, desired_effort, start, profile, point],
-            [ca.horzcat(start, out["s_next"]), out["u"], out["margins"], out["cost"]],
-            ["K", "xd", "ud", "s0", "profile", "point"], ["S", "U", "margins", "costs"], _COMPILED)
+            f'contact_simulate_{push_joint}',
+            [gains, desired, desired_effort, start, profile, point],
+            [ca.horzcat(start, out['s_next']), out['u'], out['margins'], out['cost']],
+            ['K', 'xd', 'ud', 's0', 'profile', 'point'], ['S', 'U', 'margins', 'costs'], _COMPILED)
 
     def start_state(self, q: np.ndarray, v: np.ndarray, normals: np.ndarray) -> np.ndarray:
-        """A rollout state (n_s,) from a full state and the feet's normal forces."""
+        """Return a rollout state (n_s,) from a full state and the feet's normal forces."""
         return np.concatenate([q, v, normals])
 
 
 class ContactProblems:
-    """The gain optimiser's view of a contact model (``optimize.GainProblems``).
+    """
+    The gain optimiser's view of a contact model (``optimize.GainProblems``).
 
     Rollout starts are full states with the feet's normal forces (``ContactRolloutFactory``);
     a constant push's starts are the equilibria of pushes spread between zero and it, the
@@ -326,13 +370,16 @@ class ContactProblems:
 
     def lqr(self, push: Push, effort_scales: tuple[float, ...] | None = None) -> np.ndarray:
         found, force = self._equilibrium(push)
-        return lqr_gains(self.statics.dynamics, found, force, self.model.push_point(push.height), effort_scales)
+        return lqr_gains(self.statics.dynamics, found, force, self.model.push_point(push.height),
+                         effort_scales)
 
     def starts(self, push: Push, desired: np.ndarray, count: int,
                onset: tuple[np.ndarray, float] | None) -> np.ndarray:
         if onset is not None and onset[1] > 0:
-            raise ConfigError("optimizer.onset_prefix is not supported for contact models yet (set it to 0)")
-        fractions = [0.0] if push.kind is PushKind.IMPULSE else np.linspace(0.0, 1.0, count, endpoint=False)
+            raise ConfigError(
+                'optimizer.onset_prefix is not supported for contact models yet (set it to 0)')
+        fractions = [0.0] if push.kind is PushKind.IMPULSE else np.linspace(
+            0.0, 1.0, count, endpoint=False)
         columns = []
         for fraction in fractions:
             found, _ = self._equilibrium(push, fraction)
@@ -341,8 +388,11 @@ class ContactProblems:
         return np.column_stack(columns)
 
     def closed_loop_radius(self, push: Push, gains: np.ndarray) -> float:
-        """Spectral radius of the control-period map linearised at the push's equilibrium under
-        the gains (on the constraint manifold); ≥ 1: the loop diverges, however slowly."""
+        """
+        Spectral radius of the control-period map linearised at the push's equilibrium.
+
+        Under the gains (on the constraint manifold); ≥ 1: the loop diverges, however slowly.
+        """
         found, force = self._equilibrium(push)
         spec = self.model.spec
         lin = linearize(self.statics.dynamics, found, force, self.model.push_point(push.height),
@@ -350,18 +400,25 @@ class ContactProblems:
         return spectral_radius(lin, gains)
 
     def evaluate(self, problem, gains: np.ndarray) -> tuple[float, Verdict]:
-        """As ``GainProblems.evaluate``; gains whose linearised loop is unstable never recover:
-        a rollout of finite length would miss a slow divergence."""
+        """
+        As ``GainProblems.evaluate``; gains whose linearised loop is unstable never recover.
+
+        A rollout of finite length would miss a slow divergence.
+        """
         robot, standing = self.model, self.statics.upright.state
-        total, worst = 0.0, Verdict(True, True, "recovered")
+        total, worst = 0.0, Verdict(True, True, 'recovered')
         radius = self.closed_loop_radius(problem.push, gains)
         if radius >= 1.0:
-            worst = Verdict(False, False, f"closed loop unstable at the equilibrium (spectral radius {radius:.6f})")
+            worst = Verdict(
+                False, False,
+                f'closed loop unstable at the equilibrium (spectral radius {radius:.6f})')
         for column in problem.starts.T:
-            start = ContactState(column[: robot.nq].copy(), column[robot.nq: robot.nq + robot.nv].copy(),
-                                 standing.phase, standing.anchors)
-            run = run_contact_loop(self.statics.dynamics, gains, problem.desired, problem.desired_effort,
-                                   problem.profile, problem.point, start, self.settings.cop_margin)
+            start = ContactState(column[:robot.nq].copy(),
+                                 column[robot.nq:robot.nq + robot.nv].copy(), standing.phase,
+                                 standing.anchors)
+            run = run_contact_loop(self.statics.dynamics, gains, problem.desired,
+                                   problem.desired_effort, problem.profile, problem.point, start,
+                                   self.settings.cop_margin)
             total += run.cost
             verdict = judge_contact_run(robot, run)
             if (verdict.paper, verdict.physical) < (worst.paper, worst.physical):

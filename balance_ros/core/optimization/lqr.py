@@ -2,22 +2,25 @@
 
 from __future__ import annotations
 
+from balance_ros.core.model.robot import PushPoint
+from balance_ros.core.optimization.rollout import RolloutFactory
 import casadi as ca
 import numpy as np
 import scipy.linalg
-
-from balance_ros.core.model.robot import PushPoint
-from balance_ros.core.optimization.rollout import RolloutFactory
 
 
 def linearize(
     factory: RolloutFactory, x_eq: np.ndarray, force_world: np.ndarray, point: PushPoint,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """A, B of the control-period map x' = f(x, τ) at (x_eq, τ = 0) under a constant push."""
+    """
+    Return A, B of the control-period map x' = f(x, τ) at (x_eq, τ = 0).
+
+    Under a constant push.
+    """
     period = factory.open_loop_period(point.joint_id)
-    x, tau = ca.MX.sym("x", factory.model.nx), ca.MX.sym("tau", factory.model.nq)
+    x, tau = ca.MX.sym('x', factory.model.nx), ca.MX.sym('tau', factory.model.nq)
     nxt = period(x, tau, force_world, point.local_point)
-    jac = ca.Function("period_jacobians", [x, tau], [ca.jacobian(nxt, x), ca.jacobian(nxt, tau)])
+    jac = ca.Function('period_jacobians', [x, tau], [ca.jacobian(nxt, x), ca.jacobian(nxt, tau)])
     a, b = jac(x_eq, np.zeros(factory.model.nq))
     return np.array(a), np.array(b)
 
@@ -34,9 +37,9 @@ def lqr_gains(
     return np.linalg.solve(r + b.T @ p @ b, b.T @ p @ a)
 
 
-def closed_loop_spectral_radius(
-    factory: RolloutFactory, gains: np.ndarray, x_eq: np.ndarray, force_world: np.ndarray, point: PushPoint,
-) -> float:
+def closed_loop_spectral_radius(factory: RolloutFactory, gains: np.ndarray, x_eq: np.ndarray,
+                                force_world: np.ndarray, point: PushPoint,
+                                ) -> float:
     """Largest |eigenvalue| of A − BK; below 1 means the linearised loop is stable."""
     a, b = linearize(factory, x_eq, force_world, point)
     return float(np.max(np.abs(np.linalg.eigvals(a - b @ gains))))

@@ -1,4 +1,5 @@
-"""Static equilibria of a robot on its feet: the upright actuation and the lean into a push.
+"""
+Static equilibria of a robot on its feet: the upright actuation and the lean into a push.
 
 At rest the generalised forces balance: gravity (RNEA at zero velocity and acceleration) equals
 the push's J_pᵀ f, the efforts, the passive springs and the contact wrenches J_cᵀ λ.  The
@@ -19,17 +20,16 @@ from zero (continuation), so the lean found is the one connected to standing str
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass
-
-import numpy as np
-import pinocchio as pin
-import scipy.optimize
+import functools
 
 from balance_ros.core.dynamics.contact import ContactDynamics, ContactState
 from balance_ros.core.errors import EquilibriumError
 from balance_ros.core.model.contact_robot import ContactRobot
 from balance_ros.core.model.robot import PushPoint
+import numpy as np
+import pinocchio as pin
+import scipy.optimize
 
 WRENCH_REGULARISATION = 1e-9
 """Weight of the pull of the contact wrenches towards zero (picks the least-norm wrenches)."""
@@ -39,8 +39,12 @@ TOLERANCE = 1e-9
 
 @dataclass(frozen=True)
 class Equilibrium:
-    """A static posture: the standing state (full q, zero velocity), the controller's desired
-    state x_d (nx,), the desired efforts u_d (nu,) that hold it, and each foot's wrench (6,)."""
+    """
+    A static posture: the standing state (full q, zero velocity).
+
+    The controller's desired state x_d (nx,), the desired efforts u_d (nu,) that hold it, and each
+    foot's wrench (6,).
+    """
 
     state: ContactState
     desired: np.ndarray
@@ -69,14 +73,17 @@ class Statics:
         solution, *_ = np.linalg.lstsq(system, gravity, rcond=None)
         residual = float(np.max(np.abs(system @ solution - gravity)))
         if residual > TOLERANCE * max(1.0, robot.weight):
-            raise EquilibriumError(f"{robot.spec.path}: upright needs efforts on joints without springs "
-                                   f"(static residual {residual:.3g})")
+            raise EquilibriumError(
+                f'{robot.spec.path}: upright needs efforts on joints without springs '
+                f'(static residual {residual:.3g})')
         efforts = np.zeros(robot.nu)
         efforts[self._sprung] = solution[: len(columns)]
-        return Equilibrium(self._standing, np.zeros(robot.nx), efforts, self._wrenches(solution[len(columns):]))
+        return Equilibrium(self._standing, np.zeros(robot.nx), efforts,
+                           self._wrenches(solution[len(columns):]))
 
     def lean(self, force_world: np.ndarray, point: PushPoint, steps: int = 20) -> Equilibrium:
-        """The equilibrium under a constant push (3,) at a body point, continued from upright.
+        """
+        Return the equilibrium under a constant push (3,) at a body point, continued from upright.
 
         Raises EquilibriumError when no equilibrium is found or it leaves the joint limits.
         """
@@ -86,28 +93,33 @@ class Statics:
         unknowns = np.concatenate([np.zeros(robot.nv), self._flat(self.upright.wrenches)])
         for fraction in np.linspace(0.0, 1.0, steps + 1)[1:]:
             force = fraction * force_world
-            result = scipy.optimize.least_squares(
-                self._residuals, unknowns, args=(force, point), method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15)
+            result = scipy.optimize.least_squares(self._residuals, unknowns, args=(force, point),
+                                                  method='lm', xtol=1e-15, ftol=1e-15, gtol=1e-15)
             unknowns = result.x
             residual = float(np.max(np.abs(self._residuals(unknowns, force, point)[:-n_wrench])))
             if residual > TOLERANCE * max(1.0, robot.weight):
-                raise EquilibriumError(f"no equilibrium found for a push of {force_world.tolist()} N at "
-                                       f"{point.height:.3f} m (residual {residual:.3g} at {fraction:.0%} of the push)")
+                raise EquilibriumError(
+                    f'no equilibrium found for a push of {force_world.tolist()} N at '
+                    f'{point.height:.3f} m (residual {residual:.3g} at {fraction:.0%} of the push)'
+                )
             q = self._configuration(unknowns)
             joints = q[robot.q_index]
             outside = (joints <= robot.position_lower) | (joints >= robot.position_upper)
             if np.any(outside):
                 names = [n for n, o in zip(robot.joint_names, outside) if o]
                 raise EquilibriumError(
-                    f"the lean for a push of {force_world[:2].tolist()} N at {point.height:.3f} m leaves the "
-                    f"limits of joint(s) {names} (reached at {fraction:.0%} of the push)")
+                    f'the lean for a push of {force_world[:2].tolist()} N at {point.height:.3f} m '
+                    f'leaves the limits of joint(s) {names} (reached at {fraction:.0%} of the '
+                    'push)')
         q = self._configuration(unknowns)
         state = ContactState(q, np.zeros(robot.nv), self._standing.phase, self._standing.anchors)
         desired = np.concatenate([q[robot.q_index], np.zeros(robot.nu)])
-        return Equilibrium(state, desired, self.upright.efforts, self._wrenches(unknowns[robot.nv:]))
+        return Equilibrium(state, desired, self.upright.efforts,
+                           self._wrenches(unknowns[robot.nv:]))
 
     def _configuration(self, unknowns: np.ndarray) -> np.ndarray:
-        return np.array(pin.integrate(self.robot.pin_model, self.robot.q_neutral, unknowns[: self.robot.nv]))
+        return np.array(
+            pin.integrate(self.robot.pin_model, self.robot.q_neutral, unknowns[:self.robot.nv]))
 
     def _residuals(self, unknowns: np.ndarray, force: np.ndarray, point: PushPoint) -> np.ndarray:
         robot, dynamics = self.robot, self.dynamics
@@ -115,8 +127,8 @@ class Statics:
         wrenches = unknowns[robot.nv:]
         efforts = self.upright.efforts + robot.passive_efforts(q, np.zeros(robot.nv))
         jacobian = dynamics.contact_jacobian(q, robot.all_contacts)
-        statics = (self._gravity(q) - dynamics.push_torque(q, force, point) - robot.actuation(efforts)
-                   - jacobian.T @ wrenches)
+        statics = (self._gravity(q) - dynamics.push_torque(q, force, point) -
+                   robot.actuation(efforts) - jacobian.T @ wrenches)
         placement = [pin.log6(anchor.actInv(dynamics.foot_placement(q, name))).vector
                      for name, anchor in self._standing.anchors]
         return np.concatenate([statics, *placement, WRENCH_REGULARISATION * wrenches])

@@ -1,0 +1,238 @@
+"""
+Benchmarks in the node suite's own simulator (no DDS).
+
+The pluggable scheduling step of the closed loop (fixed upright LQR, oracle scheduled), the
+mass-error sweep, and the CLI options that run them.
+"""
+from __future__ import annotations
+
+import importlib.util
+import math
+from pathlib import Path
+
+from balance_ros.core.control.closed_loop import FixedGains, Oracle, suite_scheduler, true_estimate
+from balance_ros.core.control.lqr_tables import upright_lqr_tables
+from balance_ros.core.dynamics.profile import NOMINAL, with_mass_error
+from balance_ros.core.errors import ConfigError
+from balance_ros.core.model.push import IMPULSE_DURATION, Push, PushKind
+from balance_ros.core.optimization.benchmark import (
+    Bench, benchmark_jobs, case_limits, CLOSED_LOOP, closed_loop_limits, closed_loop_verdict,
+    load_bench, mass_error_sweep, PUSH_START, SUITE,
+)
+from balance_ros.tools import report
+from factory import REPO
+import numpy as np
+import pytest
+
+COARSE = {PushKind.IMPULSE: 1.0, PushKind.CONSTANT: 10.0}
+"""A resolution coarse enough for a test (N·s, N)."""
+COARSEST = {PushKind.IMPULSE: 5.0, PushKind.CONSTANT: 25.0}
+"""Coarser still, for the sweep: about four runs per limit."""
+
+
+@pytest.fixture(scope='module')
+def bench() -> Bench:
+    return load_bench(REPO / 'config' / 'optimize_sagittal.yaml')
+
+
+def recovery_cli():
+    """benchmarks/recovery.py as a module (benchmarks/ is no package)."""
+    spec = importlib.util.spec_from_file_location('recovery', REPO / 'benchmarks' / 'recovery.py')
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+# ---- the policies
+
+def test_true_estimate_follows_the_push() -> None:
+    """No push before the start; the impulse's force while it acts, 0 after, its impulse so far."""
+    push = Push(PushKind.IMPULSE, 8.0, 1.4, math.pi, start=1.0)
+    assert true_estimate(push, 0.99).kind is None
+    running = true_estimate(push, 1.0 + IMPULSE_DURATION / 2)
+    assert (running.kind, running.size, running.height, running.direction) == (PushKind.IMPULSE,
+                                                                               8.0, 1.4, math.pi)
+    assert running.force == pytest.approx(push.force) and running.impulse == pytest.approx(4.0)
+    ended = true_estimate(push, 3.0)
+    assert ended.force == 0.0 and ended.impulse == pytest.approx(
+        8.0) and ended.elapsed == pytest.approx(2.0)
+    constant = true_estimate(Push(PushKind.CONSTANT, 30.0, 1.4, start=1.0), 5.0)
+    assert constant.kind is PushKind.CONSTANT and constant.force == 30.0
+    assert constant.impulse == pytest.approx(120.0)
+
+
+@pytest.mark.parametrize('kind, size', [(PushKind.IMPULSE, 12.0), (PushKind.CONSTANT, 40.0)])
+def test_oracle_is_the_table_lookup_for_the_true_push_from_its_start(
+        bench: Bench, kind: PushKind, size: float) -> None:
+    """
+    Before the period the push starts in.
+
+    The no-push gains; from it, for the rest of the run, the gains the table gives for the push
+    itself (the rollout benchmark's 'scheduled').
+    """
+    push = Push(kind, size, bench.head, 0.0, start=PUSH_START)
+    period = bench.robot.spec.control_period
+    oracle = Oracle(
+        suite_scheduler(bench.robot, bench.tables[PushKind.IMPULSE],
+                        bench.tables[PushKind.CONSTANT]), push)
+    rest = oracle.rest()
+    found = bench.tables[kind].lookup(size, bench.head, 0.0)
+    assert not np.allclose(rest.gains, found.gains)
+    stamps = PUSH_START + period * np.arange(-5, 400)
+    schedules = [oracle.schedule(true_estimate(push, t))
+                 for t in stamps]  # the estimate's content is ignored
+    for stamp, schedule in zip(stamps, schedules):
+        expected = (found.gains,
+                    found.desired) if stamp >= PUSH_START - period - 1e-9 else (rest.gains,
+                                                                                rest.desired)
+        assert np.array_equal(schedule.gains, expected[0]) and np.array_equal(
+            schedule.desired, expected[1]), stamp
+
+
+def test_fixed_lqr_holds_a_small_push_and_not_a_large_one(bench: Bench) -> None:
+    """
+    The fixed upright LQR in the suite's simulator.
+
+    A 3 N·s head impulse is recovered by both criteria, a 20 N·s one is not; its gains never
+    change.
+    """
+    policy = bench.fixed_lqr
+    assert policy.schedule(true_estimate(Push(PushKind.IMPULSE, 20.0, bench.head, start=0.0),
+                                         0.5)) is policy.rest()
+    assert closed_loop_verdict(bench, 'lqr_upright', Push(PushKind.IMPULSE, 3.0, bench.head)) == {
+        'paper': True, 'physical': True}
+    assert closed_loop_verdict(bench, 'lqr_upright', Push(PushKind.IMPULSE, 20.0, bench.head)) == {
+        'paper': False, 'physical': False}
+
+
+def test_fixed_upright_lqr_is_what_the_lqr_tables_hold(bench: Bench) -> None:
+    """
+    FixedGains.upright_lqr is the schedule the upright LQR tables give any push.
+
+    The same K, x_d upright and u_d the upright efforts.
+    """
+    lqr = FixedGains.upright_lqr(bench.robot).rest()
+    table = upright_lqr_tables(bench.robot)[PushKind.CONSTANT].lookup(35.0, bench.head, math.pi)
+    assert np.allclose(lqr.gains, table.gains, rtol=1e-12, atol=0)
+    assert np.allclose(lqr.efforts, table.u_desired, rtol=0, atol=1e-12)
+    assert not np.any(lqr.desired) and np.all(
+        np.abs(lqr.gains[:, :bench.robot.nu].diagonal()) > 1.0)
+
+
+def test_oracle_in_the_closed_loop_matches_the_rollout_scheduled(bench: Bench) -> None:
+    """
+    The oracle in the closed loop matches the rollout's scheduled controller.
+
+    At nominal, the oracle scheduled in the suite's simulator recovers roughly what the fixed-base
+    rollout's scheduled controller does (impulse forward, within two coarse steps), and more than
+    the fixed upright LQR in the same simulator.
+    """
+    step = COARSE[PushKind.IMPULSE]
+    oracle = closed_loop_limits(bench, 'impulse_forward', 'scheduled', resolution=COARSE)
+    rollout = case_limits(bench, 'impulse_forward', 'scheduled')
+    for criterion, value in oracle.items():
+        assert value == pytest.approx(rollout[criterion],
+                                      abs=2 * step), (criterion, oracle, rollout)
+    lqr = closed_loop_limits(bench, 'impulse_forward', 'lqr_upright', resolution=COARSE,
+                             criteria=('physical', ))
+    assert oracle['physical'] > lqr['physical']
+
+
+def test_unknown_closed_loop_controller_is_refused(bench: Bench) -> None:
+    with pytest.raises(ValueError, match="'lqr_equilibrium'"):
+        closed_loop_verdict(bench, 'lqr_equilibrium', Push(PushKind.IMPULSE, 1.0, bench.head))
+
+
+# ---- the sweep
+
+def test_mass_error_sweep_on_a_tiny_grid(bench: Bench, tmp_path: Path) -> None:
+    """
+    Two mass errors, one case, one controller.
+
+    Each limit closes its bracket on its own robot (it recovers, one step more does not), and the
+    figure draws it.
+    """
+    ticks = []
+    errors = (-0.1, 0.1)
+    sweep = mass_error_sweep(bench, errors, ('impulse_forward', ), ('lqr_upright', ),
+                             resolution=COARSEST, progress=lambda: ticks.append(1))
+    assert len(ticks) == 2 and sweep['errors'] == list(errors) and sweep['criterion'] == 'physical'
+    assert sweep['profile'] == 'nominal' and sweep['resolution'] == {
+        'impulse': 5.0, 'constant': 25.0
+    }
+    limits = sweep['limits']['impulse_forward']['lqr_upright']
+    assert len(limits) == 2
+    for error, limit in zip(errors, limits):
+        profile = with_mass_error(NOMINAL, error)
+        assert limit > 0
+        assert closed_loop_verdict(bench, 'lqr_upright', Push(PushKind.IMPULSE, limit, bench.head),
+                                   profile)['physical']
+        assert not closed_loop_verdict(bench, 'lqr_upright',
+                                       Push(PushKind.IMPULSE, limit + 5.0, bench.head),
+                                       profile)['physical']
+    path = report._save(report.mass_sweep_figure(sweep), tmp_path / 'sweep.png')
+    assert path.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+
+
+def test_mass_error_sweep_refuses_bad_input(bench: Bench) -> None:
+    """A mass error beyond ±10 % or an unknown case fails before any run."""
+    with pytest.raises(ConfigError, match=r'mass_error: 0.2 must be'):
+        mass_error_sweep(bench, (0.0, 0.2))
+    with pytest.raises(ValueError, match='impulse_sideways'):
+        mass_error_sweep(bench, (0.0,), ('impulse_sideways',))
+
+
+# ---- the command lines
+
+def test_benchmark_jobs_count_every_progress_call() -> None:
+    assert benchmark_jobs(4, None) == 16
+    assert benchmark_jobs(1, NOMINAL) == 4 + len(CLOSED_LOOP) - 1 + len(CLOSED_LOOP)
+    assert SUITE in CLOSED_LOOP
+
+
+def test_recovery_profile_of_unknown_name_fails_naming_it(capsys: pytest.CaptureFixture) -> None:
+    cli = recovery_cli()
+    assert cli.main(['--profile', 'realistik']) == 2
+    err = capsys.readouterr().err
+    assert "unknown robot profile 'realistik'" in err and 'nominal, realistic' in err
+    assert cli.main(['--model', 'lateral', '--profile', 'realistic']) == 2
+    assert '--profile is for the sagittal model' in capsys.readouterr().err
+
+
+def test_recovery_formats_the_closed_loop_table_side_by_side() -> None:
+    """Each controller's cell is its nominal figure, then its figure on the profile's robot."""
+    cli = recovery_cli()
+    limits = {
+        SUITE: {'paper': 11.2, 'physical': 9.7}, 'lqr_upright': {'paper': 10.0, 'physical': 10.0},
+        'scheduled': {'paper': 13.0, 'physical': 12.5}
+    }
+    profiled = {c: {k: v - 1.0 for k, v in by.items()} for c, by in limits.items()}
+    text = cli.format_closed_loop({'profile': 'realistic', 'nominal': {'impulse_forward': limits},
+                                   'profiled': {'impulse_forward': profiled}}, cli.benchmark)
+    lines = text.splitlines()
+    assert 'nominal / realistic' in lines[0] and lines[1].split()[2:] == list(CLOSED_LOOP)
+    row = lines[3].split()
+    assert row[:2] == ['impulse_forward', 'N·s']
+    assert row[2:5] == ['10.0', '/', '9.0'] and row[-3:] == ['9.7', '/', '8.7']
+
+
+def test_report_mass_sweep_options_are_checked(tmp_path: Path,
+                                               capsys: pytest.CaptureFixture) -> None:
+    """
+    An unknown base profile, a mass error beyond ±10 %.
+
+    --profile without --mass-sweep and the lateral model are refused with exit code 2, naming what
+    is wrong.
+    """
+    config = str(REPO / 'config' / 'optimize_sagittal.yaml')
+    out = str(tmp_path / 'figures')
+    assert report.main(
+        ['--config', config, '--output-dir', out, '--mass-sweep', '--profile', 'nope']) == 2
+    assert "unknown robot profile 'nope'" in capsys.readouterr().err
+    assert report.main(
+        ['--config', config, '--output-dir', out, '--mass-sweep', '--mass-errors', '0', '20']) == 2
+    assert 'mass_error: 0.2 must be' in capsys.readouterr().err
+    assert report.main(['--config', config, '--output-dir', out, '--profile', 'realistic']) == 2
+    assert '--profile is an option of --mass-sweep' in capsys.readouterr().err
+    assert report.main(['--model', 'lateral', '--mass-sweep']) == 2
+    assert '--mass-sweep is for the sagittal model' in capsys.readouterr().err
