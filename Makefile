@@ -27,7 +27,7 @@ demo: venv
 	$(PY) -m balance_ros.tools.demo $(DEMO_ARGS)
 
 test: venv
-	ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST $(PY) -m pytest -q -p no:cacheprovider test $(PYTEST_ARGS)
+	ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST $(PY) -m pytest -q -p no:cacheprovider --durations=20 test $(PYTEST_ARGS)
 
 clean:
 	rm -rf build install log out *.egg-info

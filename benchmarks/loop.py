@@ -35,11 +35,14 @@ import argparse
 import json
 import math
 from pathlib import Path
+import subprocess
 import sys
 import tempfile
+import time
 
 from balance_ros.core.io.run_analysis import RunSummary
 from balance_ros.core.model.push import PushKind
+from balance_ros.nodes.signals import STACK_SIGNAL
 from balance_ros.nodes.suite import DEFAULT_NODES
 from balance_ros.tools.demo import REPO, run_scenario
 
@@ -67,6 +70,7 @@ process, all but the simulator (the robot's stand-in) in one process."""
 REALTIME_SECONDS = 60.0
 ROUNDTRIP_SECONDS = 5.0
 WARMUP_SECONDS = 1.0
+ECHO_EXIT_TIMEOUT = 10.0
 """Round trips not counted at the start of the baseline (matching of reliable endpoints)."""
 
 
@@ -102,9 +106,6 @@ def roundtrip(period: float, seconds: float, joints: int = 2) -> dict[str, float
     And times the Float64MultiArray an echo process answers with (suite QoS), p50 / p99 in ms over
     ``seconds`` after WARMUP_SECONDS.
     """
-    import subprocess
-    import time
-
     import numpy as np
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
@@ -160,8 +161,7 @@ def roundtrip(period: float, seconds: float, joints: int = 2) -> dict[str, float
     finally:
         node.destroy_node()
         rclpy.shutdown()
-        echo.terminate()
-        echo.wait(timeout=10)
+        _stop(echo)
     values = np.array(latencies) * 1e3
     return {'p50_ms': float(np.percentile(values, 50)), 'p99_ms': float(np.percentile(values, 99)),
             'samples': int(values.size), 'lost': int(len(sent))}
@@ -173,22 +173,50 @@ def echo() -> None:
 
     It answers every JointState with a Float64MultiArray (its first position).
     """
+    from balance_ros.nodes.signals import ShutdownOnSignal
+    shutdown = ShutdownOnSignal.install()  # the nodes' own SIGTERM handling, before rclpy loads
+
     import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
     from balance_ros.nodes.common import RELIABLE
 
-    rclpy.init()
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node('roundtrip_controller')
     publisher = node.create_publisher(Float64MultiArray, '/effort_controller/commands', RELIABLE)
     node.create_subscription(
         JointState, '/joint_states',
         lambda msg: publisher.publish(Float64MultiArray(data=[msg.position[0], 0.0])), RELIABLE)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    while not shutdown.requested.is_set():
+        executor.spin_once(timeout_sec=0.05)
+    executor.shutdown()
+    node.destroy_node()
+    rclpy.shutdown()
+    shutdown.ignore_further()
+
+
+def _stop(echo: subprocess.Popen) -> None:
+    """
+    Terminate the echo process.
+
+    One that does not exit within ECHO_EXIT_TIMEOUT s is asked for its stacks (stderr), killed,
+    and reported.
+    """
+    echo.terminate()
     try:
-        rclpy.spin(node)
-    except BaseException:  # terminated by the benchmark
-        pass
+        echo.wait(timeout=ECHO_EXIT_TIMEOUT)
+    except subprocess.TimeoutExpired:
+        echo.send_signal(STACK_SIGNAL)
+        time.sleep(1.0)
+        echo.kill()
+        echo.wait()
+        print(f'the echo process did not exit within {ECHO_EXIT_TIMEOUT} s of SIGTERM; killed '
+              '(its stacks are above)', file=sys.stderr)
 
 
 def run(quick: bool, workdir: Path) -> dict[str, object]:

@@ -16,6 +16,7 @@ simulator:
   ros__parameters:
     physics_dt: 0.001  # physics step (s); control_period must be an integer multiple
     mode: lockstep  # 'lockstep': each period wait for the controller's command; 'realtime': step against wall time
+    real_time_factor: 1.0  # realtime mode: sim seconds per wall second the physics is paced at (below 1 for a machine too slow for the loop in real time)
     lockstep_timeout: 1.0  # [dynamic] wall seconds to wait for a command before applying the last one ('controller late')
     # initial_positions: []  (unset) rest posture at start and on reset (rad or m), one per joint in `joints` order, every foot on the ground; empty: upright
     duration: 0.0  # [dynamic] stop after this much sim time (s) and exit; 0: run until stopped

@@ -46,7 +46,7 @@ def test_standing_degrees_of_freedom(case: ModelCase) -> None:
     """
     The feet close the chain: the lateral model keeps 4 of its 7 joints' freedoms.
 
-    The bolted sagittal 2.
+    The 3-D model 7 of its 13, the bolted sagittal 2.
     """
     r = robot(case.name)
     dynamics = ContactDynamics(r)
@@ -65,8 +65,11 @@ def test_feet_bear_the_weight_at_rest(case: ModelCase) -> None:
     normals = np.array([wrenches[c.name][2] for c in r.contacts])
     assert normals.sum() == pytest.approx(r.weight, rel=1e-9)
     np.testing.assert_allclose(normals, r.weight / len(r.contacts), rtol=1e-9)
+    expected = np.zeros(r.nu)
+    for joint, effort in case.rest_efforts:
+        expected[r.joint_names.index(joint)] = effort
     unsprung = r.stiffness == 0
-    assert np.all(up.efforts[unsprung] == 0.0)
+    np.testing.assert_allclose(up.efforts[unsprung], expected[unsprung], rtol=1e-9, atol=1e-9)
 
 
 def test_constraints_hold_over_a_pushed_rollout(case: ModelCase) -> None:

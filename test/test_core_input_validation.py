@@ -34,6 +34,8 @@ import pytest
 FUZZ = settings(derandomize=True, deadline=None, max_examples=150,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
 MODELS = [case.name for case in CASES]
+TABLED = [case.name for case in CASES if case.has_tables]
+"""The models whose gain tables exist (the controller starts on one, the scheduler needs both)."""
 EXTREMES = (math.nan, math.inf, -math.inf, 1e308, -1e308, 1.7976931348623157e308, 5e-324, 0.0,
             -0.0)
 
@@ -244,7 +246,7 @@ def feed(controller: SafeController, op: tuple, wall: float) -> object:
     return controller.tick(wall + args[0])
 
 
-@pytest.mark.parametrize('name', MODELS)
+@pytest.mark.parametrize('name', TABLED)
 @FUZZ
 @given(data=st.data())
 def test_every_command_is_finite_and_within_the_effort_limits(name: str,
@@ -336,7 +338,7 @@ def test_a_huge_sample_does_not_poison_the_estimator(name: str, field: str) -> N
         assert all(math.isfinite(x) for x in expected.to_array())
 
 
-@pytest.mark.parametrize('name', MODELS)
+@pytest.mark.parametrize('name', TABLED)
 @FUZZ
 @given(stamp=finite, kind=st.sampled_from([None, *PushKind]), values=vectors(6, finite))
 def test_schedules_are_finite_for_any_finite_estimate(name: str, stamp: float,

@@ -17,8 +17,8 @@ import pytest
 import scipy.linalg
 
 
-@pytest.fixture(params=[(c, k) for c in CASES for k in PushKind],
-                ids=[f'{c.name}-{k.value}' for c in CASES for k in PushKind])
+@pytest.fixture(params=[(c, k) for c in CASES if c.has_tables for k in PushKind],
+                ids=[f'{c.name}-{k.value}' for c in CASES if c.has_tables for k in PushKind])
 def shipped(request: pytest.FixtureRequest):
     case, kind = request.param
     return case, kind, load_table(REPO / 'gain_tables' / f'{case.name}_{kind.value}.json',

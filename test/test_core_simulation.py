@@ -232,15 +232,16 @@ def test_zero_torque_conserves_energy_until_the_fall(sagittal: ContactRobot) -> 
     assert kinetic > 20.0
 
 
-@pytest.mark.parametrize('height', [0.5, 1.1])
-def test_constant_push_does_work_at_its_point(case: ModelCase, height: float) -> None:
+@pytest.mark.parametrize('low', [True, False], ids=['low', 'high'])
+def test_constant_push_does_work_at_its_point(case: ModelCase, low: bool) -> None:
     """
     With a constant push and the held upright efforts.
 
     The energy gained (springs included) is the push's work F · Δp at the point it acts on, plus
     the efforts' work, less what the knee dampers dissipate: the push acts where it should (on the
-    lateral model's left leg at 0.5 m, its torso at 1.1 m).
+    lateral model's left leg at 0.5 m, its torso at 1.1 m: the case's body heights).
     """
+    height = case.body_heights[0 if low else 1]
     model = robot(case.name)
     force = 30.0
     sim = engine(model)

@@ -11,7 +11,8 @@ mode it then waits for the first command on /effort_controller/commands that arr
 most ``lockstep_timeout`` wall seconds, else it holds the last command and reports "controller
 late"), and steps one period; /clock advances only when a period is stepped.  Lockstep starts once
 a controller is there (a subscriber of /joint_states and a publisher of commands).  In ``realtime``
-mode it steps the physics against wall time, publishing /clock each physics step, and applies
+mode it steps the physics against wall time (paced at ``real_time_factor`` sim seconds per wall
+second), publishing /clock each physics step, and applies
 commands as they come; a period whose command has not arrived by the next period boundary counts as
 late (``late_periods`` of the loop status).
 
@@ -381,7 +382,9 @@ class SimulatorNode(Node):
     def _realtime(self) -> None:
         self._wait_for_peers(controller=False)
         self._status = 'realtime'
-        dt, limit = self.settings.physics_dt, BEHIND_PERIODS * self.settings.control_period
+        pace = 1.0 / self.settings.real_time_factor  # wall seconds per sim second
+        dt = pace * self.settings.physics_dt
+        limit = pace * BEHIND_PERIODS * self.settings.control_period
         with self._lock:
             sample = self._boundary()
         self._publish(sample)

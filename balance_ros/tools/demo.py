@@ -221,6 +221,7 @@ def run_scenario(
     scheduled: bool = True, model: str = DEFAULT_MODEL, tables: dict[PushKind, Path] | None = None,
     mode: str = 'lockstep', executor: str | None = None, container: Collection[str] = (),
     cpu: dict[str, float] | None = None, profile: Path | None = None,
+    real_time_factor: float = 1.0,
 ) -> tuple[RunRecord, RunSummary, list[str]]:
     """
     Run the suite of a model on a push bag; returns the recorded run, its summary and problems.
@@ -232,7 +233,8 @@ def run_scenario(
     (``BALANCE_ROS_EXECUTOR``); ``container`` names the nodes hosted in one ``suite`` process (the
     player always runs alone); ``cpu``, if given, receives each process's CPU seconds at the end of
     the scenario; ``profile`` is the simulator's robot profile file (none: the ideal robot), for
-    whose sensors the estimator is set (:func:`estimator_parameters`).
+    whose sensors the estimator is set (:func:`estimator_parameters`); ``real_time_factor`` the
+    realtime simulator's pace (sim seconds per wall second).
     """
     output.mkdir(parents=True, exist_ok=True)
     isolate()
@@ -259,7 +261,8 @@ def run_scenario(
             'push_estimator': estimator_parameters(model, profile), 'gain_scheduler': scheduler
         }
     overrides |= {'torque_controller': controller,
-                  'simulator': {'mode': mode, 'min_subscribers': expected[interfaces.JOINT_STATES]}
+                  'simulator': {'mode': mode, 'min_subscribers': expected[interfaces.JOINT_STATES],
+                                'real_time_factor': float(real_time_factor)}
                   | ({'profile': str(profile)} if profile else {})}
     try:
         if container:

@@ -3,11 +3,11 @@ balance-params: write the node parameter files (``config/<model>.yaml``, one per
 
 From the settings.
 
-For every model file in ``config/models/`` (``sagittal``, ``lateral``), every parameter of every
-node, with its value and its documentation as a comment (``[dynamic]`` for those its node applies
-at run time), in the ``/**: ros__parameters:`` format that ``--params-file`` and launch files read:
-the settings' defaults, the values the model file
-gives (``core.parameters.model_values``: joints, control period, foot wrench topics, physics step,
+For every model file in ``config/models/`` (``sagittal``, ``lateral``, ``3d``), every parameter
+of every node, with its value and its documentation as a comment (``[dynamic]`` for those its node
+applies at run time), in the ``/**: ros__parameters:`` format that ``--params-file`` and launch
+files read: the settings' defaults, the values the model file gives
+(``core.parameters.model_values``: joints, control period, foot wrench topics, physics step,
 tables, no-push height, recorded topics) and this simulation's values.  The files are generated so
 they cannot drift from the code; a test checks they are up to date.
 """

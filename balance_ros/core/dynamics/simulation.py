@@ -76,6 +76,9 @@ class SimulatorSettings(RobotSettings):
         "'lockstep': each period wait for the controller's command; 'realtime': step against wall "
         'time',
     )
+    real_time_factor: float = setting(
+        1.0, 'realtime mode: sim seconds per wall second the physics is paced at (below 1 for a '
+        'machine too slow for the loop in real time)', POSITIVE)
     lockstep_timeout: float = setting(
         1.0, "wall seconds to wait for a command before applying the last one ('controller late')",
         POSITIVE, dynamic=True,

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import functools
+import math
 from pathlib import Path
 
 from balance_ros.core.errors import ModelError
@@ -199,9 +200,10 @@ class ContactRobot:
         """
         Tipping lever (n_feet × nu, m) of each controlled joint on each foot.
 
-        A foot's joints are the controlled joints next to its body (its own joint, or those
-        hanging from it).  A joint turning about the foot's x axis tips the sole over its long
-        edge (lever: half-width), about y over its end (half-length); about z it does not tip it.
+        A foot's joints are the controlled joints whose torque reaches its sole: its own joint,
+        those hanging from it, and those above it joined to it through massless links only (the
+        3-D model's ankle pitch and yaw).  Each gets :func:`tipping_lever` of its axis in the foot
+        frame; 0 where a joint does not act on the foot.
         """
         pm = self.pin_model
         data = pm.createData()
@@ -210,18 +212,26 @@ class ContactRobot:
         levers = np.zeros((len(self.contacts), self.nu))
         for c, contact in enumerate(self.contacts):
             foot_rotation = data.oMf[contact.frame_id].rotation
+            reaching = self._joints_reaching(contact.joint_id)
             for j, name in enumerate(self.joint_names):
                 joint_id = pm.getJointId(name)
-                if contact.joint_id not in (joint_id, pm.parents[joint_id]):
+                if joint_id not in reaching and pm.parents[joint_id] != contact.joint_id:
                     continue
                 joint = pm.joints[joint_id]
                 jdata = joint.createData()
                 joint.calc(jdata, np.zeros(joint.nq))
                 axis = foot_rotation.T @ data.oMi[joint_id].rotation @ np.array(
                     jdata.S).reshape(6)[3:]
-                levers[c, j] = abs(axis[0]) * contact.spec.half_width + abs(
-                    axis[1]) * contact.spec.half_length
+                levers[c, j] = tipping_lever(axis, contact.spec)
         return levers
+
+    def _joints_reaching(self, foot_joint: int) -> set[int]:
+        """Return the foot's joint and the joints above it, up to the first body with mass."""
+        pm, reaching, joint = self.pin_model, {foot_joint}, foot_joint
+        while joint > 0 and pm.inertias[pm.parents[joint]].mass == 0.0:
+            joint = pm.parents[joint]
+            reaching.add(joint)
+        return reaching
 
     def controller_state(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Return controller state (nx,) of a full state (nq,), (nv,)."""
@@ -370,6 +380,32 @@ class ContactRobot:
             if frame.parentJoint == joint_id and frame.type == pin.FrameType.BODY:
                 return frame.name
         return self.pin_model.names[joint_id]
+
+
+def torsion_radius(half_length: float, half_width: float) -> float:
+    """
+    Return the torsional friction radius (m) of a sole rectangle under uniform pressure.
+
+    The mean distance of its points from its centre: a foot pressed with normal force N starts
+    to spin about its normal under a moment of friction × N × this radius.
+    """
+    a, b = half_length, half_width
+    d = math.hypot(a, b)
+    return (2 * a * b * d + a ** 3 * math.log((b + d) / a) + b ** 3 * math.log((a + d) / b)) / (
+        6 * a * b)
+
+
+def tipping_lever(axis: np.ndarray, sole: ContactSpec) -> float:
+    """
+    Lever (m) of a joint turning about ``axis`` (3,, unit, foot frame) on a sole.
+
+    A moment about the sole's x axis tips it over its long edge (half-width), about y over its
+    end (half-length), about its normal z it spins it against friction (friction × torsion
+    radius); a skew axis sums its components' levers (a bound by the triangle inequality).
+    """
+    x, y, z = np.abs(np.asarray(axis, dtype=float))
+    return float(x * sole.half_width + y * sole.half_length +
+                 z * sole.friction * torsion_radius(sole.half_length, sole.half_width))
 
 
 def _base_model(spec: ModelSpec) -> tuple[pin.Model, int]:

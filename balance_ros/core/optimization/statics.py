@@ -12,7 +12,9 @@ equilibrium holds the efforts of upright (zero on joints without springs, f₀ o
 and the feet stay where they stand.  The 98-gain law then reads u = u_d − K(x − x_d) with u_d
 the upright efforts; its cost weighs u − u_d, the paper's Δf for the knees and τ for the rest.
 
-The unknowns are the full configuration and the contact wrenches; the residuals are the
+Where the sprung joints cannot hold the rest posture q = 0 (the 3-D model stands on bent
+knees, with no springs) its efforts u_d are the least-norm ones that hold it, and the leans keep
+them.  The unknowns are the full configuration and the contact wrenches; the residuals are the
 statics, each foot's placement error and a tiny pull of the wrenches towards zero, which
 picks the least-norm wrenches where a planar model's welds are redundant.  The push is ramped
 from zero (continuation), so the lean found is the one connected to standing straight.
@@ -29,6 +31,7 @@ from balance_ros.core.model.contact_robot import ContactRobot
 from balance_ros.core.model.robot import PushPoint
 import numpy as np
 import pinocchio as pin
+import scipy.linalg
 import scipy.optimize
 
 WRENCH_REGULARISATION = 1e-9
@@ -52,6 +55,24 @@ class Equilibrium:
     wrenches: dict[str, np.ndarray]
 
 
+def _lexicographic_least_norm(system: np.ndarray, rhs: np.ndarray, first: int) -> np.ndarray:
+    """
+    Return a solution z of ``system @ z = rhs`` (least squares if none).
+
+    Whose first ``first`` entries have the least norm, and the rest the least norm among the
+    solutions with those.
+    """
+    z = np.linalg.lstsq(system, rhs, rcond=None)[0]
+    free = scipy.linalg.null_space(system)
+    for part in (slice(0, first), slice(first, None)):
+        if free.shape[1] == 0:
+            break
+        block = free[part]
+        z = z + free @ np.linalg.lstsq(block, -z[part], rcond=None)[0]
+        free = free @ scipy.linalg.null_space(block) if block.size else free
+    return z
+
+
 class Statics:
     """Equilibria of one robot in its standing phase (every foot on the ground)."""
 
@@ -64,22 +85,39 @@ class Statics:
 
     @functools.cached_property
     def upright(self) -> Equilibrium:
-        """Upright at rest: sprung joints carry their share of the weight, the others nothing."""
+        """
+        Return the rest posture q = 0, held.
+
+        By the sprung joints alone (the others carry nothing) when they can hold it, as in the
+        lateral model; otherwise (the 3-D model's bent knees) by the least-norm efforts of all
+        joints, with the least-norm foot wrenches among those that go with them.
+        """
         robot, q = self.robot, self.robot.q_neutral
         gravity = self._gravity(q)
-        jacobian = self.dynamics.contact_jacobian(q, robot.all_contacts)
-        columns = [robot.actuation(np.eye(robot.nu)[i]) for i in np.flatnonzero(self._sprung)]
-        system = np.column_stack(columns + [jacobian.T])
+        wrench_columns = self.dynamics.contact_jacobian(q, robot.all_contacts).T
+        sprung = np.flatnonzero(self._sprung)
+        system = np.column_stack([robot.actuation(np.eye(robot.nu)[i]) for i in sprung] +
+                                 [wrench_columns])
         solution, *_ = np.linalg.lstsq(system, gravity, rcond=None)
-        residual = float(np.max(np.abs(system @ solution - gravity)))
+        efforts = np.zeros(robot.nu)
+        if self._static_residual(system, solution, gravity) <= TOLERANCE * max(1.0, robot.weight):
+            efforts[sprung] = solution[: sprung.size]
+            return Equilibrium(self._standing, np.zeros(robot.nx), efforts,
+                               self._wrenches(solution[sprung.size:]))
+        system = np.column_stack([robot.actuation(np.eye(robot.nu)[i]) for i in range(robot.nu)]
+                                 + [wrench_columns])
+        solution = _lexicographic_least_norm(system, gravity, robot.nu)
+        residual = self._static_residual(system, solution, gravity)
         if residual > TOLERANCE * max(1.0, robot.weight):
             raise EquilibriumError(
-                f'{robot.spec.path}: upright needs efforts on joints without springs '
+                f'{robot.spec.path}: no efforts and foot wrenches hold the rest posture '
                 f'(static residual {residual:.3g})')
-        efforts = np.zeros(robot.nu)
-        efforts[self._sprung] = solution[: len(columns)]
-        return Equilibrium(self._standing, np.zeros(robot.nx), efforts,
-                           self._wrenches(solution[len(columns):]))
+        return Equilibrium(self._standing, np.zeros(robot.nx), solution[: robot.nu],
+                           self._wrenches(solution[robot.nu:]))
+
+    @staticmethod
+    def _static_residual(system: np.ndarray, solution: np.ndarray, gravity: np.ndarray) -> float:
+        return float(np.max(np.abs(system @ solution - gravity)))
 
     def lean(self, force_world: np.ndarray, point: PushPoint, steps: int = 20) -> Equilibrium:
         """
