@@ -7,17 +7,18 @@ parametrised test per generic path).
 from __future__ import annotations
 
 from dataclasses import replace
+import math
 
 from balance_ros.core.control.contact_loop import judge_contact_run, run_contact_loop
 from balance_ros.core.dynamics.contact import ContactDynamics
 from balance_ros.core.errors import ConfigError, EquilibriumError, ModelError
 from balance_ros.core.model.contact_robot import load_robot
 from balance_ros.core.model.push import direction_vector, force_profile, Push, PushKind
-from balance_ros.core.model.spec import load_spec
+from balance_ros.core.model.spec import load_spec, UPRIGHT_EFFORTS
 from balance_ros.core.optimization.constrained_lqr import (
     linearize, lqr_gains, motion_basis, spectral_radius,
 )
-from balance_ros.core.optimization.statics import Statics
+from balance_ros.core.optimization.statics import LEAN_LIMIT_MARGIN, Statics
 from factory import CASES, ModelCase, robot
 import numpy as np
 import pinocchio as pin
@@ -193,10 +194,53 @@ def test_lean_into_a_constant_push_is_static(case: ModelCase) -> None:
     assert statics.dynamics.constraint_residual(lean.state) < 1e-9
 
 
+def test_3d_lean_keeps_the_standing_efforts_while_it_can() -> None:
+    """
+    The 3-D model's lean (least_effort_change).
+
+    Under 15 N forward at the head it is the lean that holds the standing efforts; under 45 N,
+    where that lean takes the hips past their limits, it changes the efforts, and the posture
+    is still static and feasible: each foot inside the physical criterion, every effort within
+    its limit, every joint LEAN_LIMIT_MARGIN inside its limits.
+    """
+    r = robot('3d')
+    statics = Statics(r)
+    point = r.push_point(r.head_height())
+    small = statics.lean(15.0 * direction_vector(0.0), point)
+    np.testing.assert_allclose(small.efforts, statics.upright.efforts, atol=1e-4)
+    holding = Statics(replace(r, spec=replace(r.spec, lean=UPRIGHT_EFFORTS)))
+    np.testing.assert_allclose(holding.lean(15.0 * direction_vector(0.0), point).desired,
+                               small.desired, atol=1e-5)
+    force = 45.0 * direction_vector(0.0)
+    with pytest.raises(EquilibriumError, match='hip_pitch'):
+        holding.lean(force, point)
+    large = statics.lean(force, point)
+    assert np.linalg.norm(large.efforts - statics.upright.efforts) > 0.1
+    tau = statics.dynamics.generalized_force(large.state.q, large.state.v, large.efforts, force,
+                                             point)
+    acceleration, phase, wrenches = statics.dynamics.solve(large.state, tau)
+    assert np.max(np.abs(acceleration)) < 1e-6 and phase.phase == r.all_contacts
+    for contact in r.contacts:
+        fx, fy, fz, mx, my, _ = wrenches[contact.name]
+        sole = contact.spec
+        assert fz > 0 and math.hypot(fx, fy) <= sole.friction * fz
+        assert abs(my) <= sole.half_length * fz and abs(mx) <= sole.half_width * fz
+    assert np.all(np.abs(large.efforts) <= r.effort_limit)
+    joints = large.desired[: r.nu]
+    assert np.all(joints >= r.position_lower + LEAN_LIMIT_MARGIN - 1e-6)
+    assert np.all(joints <= r.position_upper - LEAN_LIMIT_MARGIN + 1e-6)
+
+
 def test_lean_beyond_the_limits_is_refused(case: ModelCase) -> None:
+    """
+    A head push above body weight has no lean.
+
+    (the 3-D model's least-effort-change lean holds 400 N forward, lying back against it; 600 N
+    exceeds its friction, μ × weight).
+    """
     r = robot(case.name)
-    with pytest.raises(EquilibriumError, match='leaves the limits'):
-        Statics(r).lean(400.0 * direction_vector(case.push_direction),
+    with pytest.raises(EquilibriumError, match='leaves the limits|no statically feasible lean'):
+        Statics(r).lean(600.0 * direction_vector(case.push_direction),
                         r.push_point(r.head_height()))
 
 

@@ -32,6 +32,11 @@ mirror:
           left_ankle_yaw: right_ankle_yaw, left_knee: right_knee, left_hip_roll: right_hip_roll,
           left_hip_pitch: right_hip_pitch, waist: waist}
   flip: [waist]
+# With the knees bent no posture holds a constant push at zero torque (the paper's lean): the
+# lean is the statically feasible posture (every foot's wrench within the physical criterion,
+# every effort within its limit, every joint 0.1 rad inside its limits) whose efforts differ
+# least from the standing ones (the lean holding the standing efforts, while that is feasible).
+lean: least_effort_change
 push:
   frame: head
   contact: left_foot

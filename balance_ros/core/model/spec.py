@@ -20,6 +20,11 @@ import numpy as np
 import yaml
 
 BASE_JOINT_TYPES = ('prismatic', 'revolute')
+UPRIGHT_EFFORTS, LEAST_EFFORT_CHANGE = 'upright_efforts', 'least_effort_change'
+LEAN_RULES = (UPRIGHT_EFFORTS, LEAST_EFFORT_CHANGE)
+"""How a constant push's lean is found (the model file's ``lean``, core.optimization.statics):
+holding the upright efforts, or the statically feasible posture whose efforts differ least from
+them."""
 
 
 @dataclass(frozen=True)
@@ -80,6 +85,8 @@ class ModelSpec:
     mirror: tuple[tuple[str, str, float], ...] = ()
     """The model's mirror image across the x–z plane: (joint, its mirror joint, sign), one per
     controlled joint; empty when the model is not mirror-symmetric."""
+    lean: str = UPRIGHT_EFFORTS
+    """The lean rule, one of LEAN_RULES."""
 
     @property
     def substeps(self) -> int:
@@ -240,7 +247,7 @@ def load_spec(path: str | Path) -> ModelSpec:
     doc = checked_mapping(
         read_yaml(path, 'model'), str(path),
         ('name', 'urdf', 'base', 'contacts', 'joints', 'springs', 'push', 'control', 'cost'),
-        ('mirror', ))
+        ('mirror', 'lean'))
     origin, base_joints, armature = _base(doc['base'], f'{path}: base')
     joints = _names(doc['joints'], f'{path}: joints')
     contacts = _contacts(doc['contacts'], f'{path}: contacts')
@@ -261,6 +268,9 @@ def load_spec(path: str | Path) -> ModelSpec:
                            nonnegative=True)
     effort_weight = _vector(cost['effort_weight'], f'{path}: cost.effort_weight', len(joints),
                             nonnegative=True)
+    lean = doc.get('lean', UPRIGHT_EFFORTS)
+    if lean not in LEAN_RULES:
+        raise ConfigError(f'{path}: lean {lean!r} is not one of {LEAN_RULES}')
     if min(effort_weight) <= 0:
         raise ConfigError(
             f'{path}: cost.effort_weight must be > 0 for every effort (LQR needs R > 0)')
@@ -274,4 +284,4 @@ def load_spec(path: str | Path) -> ModelSpec:
                      control_period=period, physics_dt=physics_dt, state_weight=state_weight,
                      effort_weight=effort_weight, mirror=_mirror(doc.get('mirror'),
                                                                  f'{path}: mirror', joints),
-                     )
+                     lean=lean)
