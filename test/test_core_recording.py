@@ -33,6 +33,7 @@ import yaml
 REPO = Path(__file__).resolve().parents[1]
 SCENARIOS = REPO / 'config' / 'push_scenarios.yaml'
 LATERAL_SCENARIOS = REPO / 'config' / 'push_scenarios_lateral.yaml'
+SCENARIOS_3D = REPO / 'config' / 'push_scenarios_3d.yaml'
 WRENCH = SUITE_TOPICS[PUSH_REQUEST]
 HEAD = 1.4918
 TS = get_typestore(Stores.ROS2_JAZZY)
@@ -41,7 +42,8 @@ TS = get_typestore(Stores.ROS2_JAZZY)
 @pytest.fixture(scope='module')
 def shipped() -> dict[str, object]:
     """Return the shipped scenarios of every model by name."""
-    return {s.name: s for path in (SCENARIOS, LATERAL_SCENARIOS) for s in load_scenarios(path)}
+    return {s.name: s for path in (SCENARIOS, LATERAL_SCENARIOS, SCENARIOS_3D)
+            for s in load_scenarios(path)}
 
 
 def write_config(tmp_path: Path, scenarios: object, model: str = 'sagittal') -> Path:
@@ -124,9 +126,10 @@ def test_message_class_resolves_types_without_rclpy() -> None:
 
 def test_shipped_scenarios_follow_the_paper(shipped: dict) -> None:
     assert list(shipped) == [
-        'impulse_series', 'constant_series', 'mixed_sequence', 'lateral_mixed_sequence'
+        'impulse_series', 'constant_series', 'mixed_sequence', 'lateral_mixed_sequence',
+        '3d_mixed_sequence'
     ]
-    impulses, constants, mixed, _ = shipped.values()
+    impulses, constants, mixed, *_ = shipped.values()
     assert [p.size for p in impulses.pushes] == [2.5, 5.0, 8.0, 10.0, 11.0]  # Fig. 3
     # Fig. 4 is 10-40 N; the node suite recovers head constant pushes up to ~22 N (README)
     assert [p.size for p in constants.pushes] == [6.0, 10.0, 15.0, 20.0]
@@ -165,6 +168,20 @@ def test_lateral_sequence_is_sideways_and_on_the_table_rows(shipped: dict) -> No
         assert all(heights[0] - 1e-9 <= p.height <= heights[-1] + 1e-9 for p in lateral.pushes
                    if p.kind is kind)
     assert all(p.size <= (6.0 if p.kind is PushKind.IMPULSE else 20.0) for p in lateral.pushes)
+
+
+def test_3d_sequence_comes_from_every_side_within_the_upright_lqr(shipped: dict) -> None:
+    """
+    Impulses and constant pushes from five directions, at the 3-D table heights.
+
+    (the torso, 1.0 m, and the head) and well within what the upright LQR recovers in its weakest
+    direction (README: 5.75 N*s and 12.5 N sideways), as the 3-D suite runs on it.
+    """
+    sequence = shipped['3d_mixed_sequence']
+    assert {p.kind for p in sequence.pushes} == set(PushKind)
+    assert len({round(p.direction, 6) for p in sequence.pushes}) == 5
+    assert {round(p.height, 4) for p in sequence.pushes} == {1.0, 1.3107}
+    assert all(p.size <= (3.0 if p.kind is PushKind.IMPULSE else 8.0) for p in sequence.pushes)
 
 
 def test_mixed_sequence_stays_inside_what_the_tables_recover(shipped: dict) -> None:
@@ -315,8 +332,9 @@ def test_lateral_scenarios_push_sideways_at_the_lateral_head(tmp_path: Path) -> 
 
 
 def test_shipped_bags_are_up_to_date(shipped: dict, tmp_path: Path) -> None:
-    assert make_bags.main(['--config', str(SCENARIOS), '--config', str(LATERAL_SCENARIOS),
-                           '--output-dir', str(tmp_path)]) == 0
+    configs = [arg for path in (SCENARIOS, LATERAL_SCENARIOS, SCENARIOS_3D)
+               for arg in ('--config', str(path))]
+    assert make_bags.main([*configs, '--output-dir', str(tmp_path)]) == 0
     assert sorted(p.name for p in (REPO / 'bags').iterdir()) == sorted(shipped)
     for name, scenario in shipped.items():
         assert load_push_schedule(REPO / 'bags' / name) == scenario.requests(), name

@@ -1,16 +1,17 @@
 """
 The whole node suite over real DDS, one process per node.
 
-The shipped sagittal push bags and a short lateral scenario (upright-LQR tables, built here), and
-the mixed bag again with the nodes in one ``suite`` process and on the SingleThreadedExecutor, are
-recovered, the run bag reads back with the independent rosbags reader, the estimator meets its
-accuracy targets on every push, and the suite reproduces the offline twin
+The shipped sagittal push bags and short lateral and 3-D scenarios (upright-LQR tables, built
+here), and the mixed bag again with the nodes in one ``suite`` process and on the
+SingleThreadedExecutor, are recovered, the run bag reads back with the independent rosbags reader,
+the estimator meets its accuracy targets on every push, and the suite reproduces the offline twin
 (core.control.closed_loop) to 1e-6, also with the simulator under the realistic robot profile.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+import math
 from pathlib import Path
 
 from balance_ros.core.control.gain_table import GainTable, load_table
@@ -40,6 +41,17 @@ LATERAL_SHORT = {
                     'start': 0.5, 'duration': 0.5}],
         'recovery': 0.3}},
 }
+SHORT_3D = {
+    'scenarios': {'3d_short': {
+        'pushes': [{'kind': 'impulse', 'size': 3.0, 'height': 'head',
+                    'direction': 2.356194490192345, 'start': 0.1},
+                   {'kind': 'constant', 'size': 8.0, 'height': 1.0, 'direction': 'left',
+                    'start': 0.5, 'duration': 0.5}],
+        'recovery': 0.3}},
+}
+"""A few seconds of the 3-D model at 1 kHz: an impulse backward-right at the head, a constant push
+to the left at the torso."""
+SHORT = {'lateral': LATERAL_SHORT, '3d': SHORT_3D}
 
 
 @dataclass(frozen=True)
@@ -62,20 +74,20 @@ class Case:
         ]
 
 
-def _lateral_inputs(directory: Path) -> tuple[Path, dict[PushKind, Path]]:
+def _lqr_inputs(model_name: str, directory: Path) -> tuple[Path, dict[PushKind, Path]]:
     """
-    Return the short lateral bag.
+    Return the short bag of a contact model (SHORT).
 
     And upright-LQR tables (the optimised tables may not exist yet).
     """
-    robot = load_robot(model_file('lateral'))
-    config = directory / 'lateral_short.yaml'
-    config.write_text(yaml.safe_dump({**LATERAL_SHORT, 'model': str(robot.spec.path)}))
+    robot = load_robot(model_file(model_name))
+    config = directory / f'{model_name}_short.yaml'
+    config.write_text(yaml.safe_dump({**SHORT[model_name], 'model': str(robot.spec.path)}))
     (scenario,) = load_scenarios(config)
-    bag = write_scenario_bag(scenario, directory / 'lateral_short', config.name)
+    bag = write_scenario_bag(scenario, directory / f'{model_name}_short', config.name)
     tables = {}
     for kind, table in upright_lqr_tables(robot).items():
-        tables[kind] = directory / f'lateral_{kind.value}_lqr.json'
+        tables[kind] = directory / f'{model_name}_{kind.value}_lqr.json'
         table.save(tables[kind])
     return bag, tables
 
@@ -85,7 +97,8 @@ HOSTING = {
 }
 """How the nodes run: each in its own process on the default executor (EventsExecutor), all but
 the player in the one-process ``suite``, each in its own process on the SingleThreadedExecutor."""
-CASES = [('sagittal', b, '') for b in SAGITTAL_BAGS] + [('lateral', 'lateral_short', '')] + [
+CASES = [('sagittal', b, '') for b in SAGITTAL_BAGS] + [
+    (name, f'{name}_short', '') for name in SHORT] + [
     ('sagittal', 'mixed_sequence', hosting) for hosting in HOSTING if hosting]
 
 
@@ -94,8 +107,8 @@ def case(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactor
     """Run the suite of a model on one bag (lockstep), its nodes hosted as the case says."""
     model_name, bag_name, hosting = request.param
     output = tmp_path_factory.mktemp(bag_name)
-    if model_name == 'lateral':
-        bag, tables = _lateral_inputs(output)
+    if model_name in SHORT:
+        bag, tables = _lqr_inputs(model_name, output)
         tail = 0.5
     else:
         bag, tables = REPO / 'bags' / bag_name, {
@@ -143,10 +156,11 @@ def test_run_bag_reads_back_with_rosbags(case: Case) -> None:
 
 
 def test_estimator_meets_its_targets(case: Case) -> None:
-    """Size within 5 %, height within 5 cm, detection within 20 ms, on every push."""
+    """Size within 5 %, height within 5 cm, direction within 5°, detection within 20 ms."""
     for episode in case.summary.episodes:
         assert episode.size_error < 0.05, episode
         assert episode.height_error < 0.05, episode
+        assert episode.direction_error < math.radians(5.0), episode
         assert episode.detection_delay <= 0.020 + 1e-9, episode
 
 

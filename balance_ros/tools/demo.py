@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 from collections.abc import Collection
 from dataclasses import dataclass, field, fields
+import math
 import os
 from pathlib import Path
 import signal
@@ -250,10 +251,12 @@ def run_scenario(
     problems: list[str] = []
     print(f"ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']} (localhost only); node logs in {output}/",
           file=sys.stderr)
-    # the recorder subscribes everything; estimator and controller take the joint states
+    # the recorder subscribes everything; estimator and controller take the joint states, the
+    # scheduler the estimate, the controller the schedule
     expected = {interfaces.JOINT_STATES: 3 if scheduled else 2, interfaces.EFFORT_COMMANDS: 1}
     if scheduled:
-        expected[interfaces.PUSH_ESTIMATE] = 2
+        expected |= {interfaces.PUSH_ESTIMATE: 2, interfaces.DESIRED_STATE: 2,
+                     interfaces.GAINS: 2}
     overrides: dict[str, dict[str,
                               object]] = {'recorder': {'output': str(run_bag), 'overwrite': True}}
     if scheduled:
@@ -327,7 +330,7 @@ def print_summary(summary: RunSummary, robot: ContactRobot, tables: str, bag: Pa
     print('\npush estimates against the ground truth:')
     print(
         f"  {'t (s)':>7} {'kind':>9} {'true':>9} {'estimate':>9} {'error':>7} {'h true':>7} "
-        f"{'h est':>7} {'delay':>8}"
+        f"{'h est':>7} {'dir true':>9} {'dir err':>8} {'delay':>8}"
     )
     for e in summary.episodes:
         unit = 'N·s' if e.impulsive else 'N'
@@ -335,6 +338,8 @@ def print_summary(summary: RunSummary, robot: ContactRobot, tables: str, bag: Pa
             f"  {e.start:7.2f} {'impulse' if e.impulsive else 'constant':>9} "
             f'{e.true_size:7.2f}{unit:>2} {e.estimated_size:7.2f}{unit:>2} '
             f'{100 * e.size_error:6.1f}% {e.true_height:7.3f} {e.estimated_height:7.3f} '
+            f'{round(math.degrees(e.true_direction), 1) + 0.0:7.1f}° '
+            f'{math.degrees(e.direction_error):6.1f}° '
             f'{1000 * e.detection_delay:6.1f}ms')
     if summary.loop:
         print('\ncontrol loop (from the simulator): ' +
@@ -346,7 +351,7 @@ def plot_run(run: RunRecord, robot: ContactRobot, path: Path) -> None:
     """
     Plot the push chain's joints (one panel each) and every effort.
 
-    And the estimated vs true push along the axis of the largest true push.
+    And the estimated vs true push force along x and y (those the true push has).
     """
     import matplotlib
 
@@ -368,14 +373,14 @@ def plot_run(run: RunRecord, robot: ContactRobot, path: Path) -> None:
             ax.plot(run.state_time, run.efforts[:, run.joints.index(joint)], label=joint)
         ax.set_ylabel(unit)
         ax.legend(loc='upper right', ncol=2, fontsize='small')
-    strongest = run.push_force[np.argmax(run.push_size)] if run.push_size.size else np.zeros(3)
-    axis = strongest / np.linalg.norm(strongest) if np.any(strongest) else np.array(
-        [1.0, 0.0, 0.0])
-    name = 'x' if abs(axis[0]) >= abs(axis[1]) else 'y'
-    axes[-1].plot(run.push_time, run.push_force @ axis, 'k', label=f'true push force ({name})')
-    if run.estimate.size:
-        axes[-1].plot(run.estimate_time,
-                      run.estimated_force() @ axis, 'r--', label=f'estimated push force ({name})')
+    pushed = [i for i in (0, 1) if np.any(np.abs(run.push_force[:, i]) > 1e-9)] or [0]
+    for i, (true_style, estimate_style) in zip(pushed, (('k', 'r--'), ('b', 'm--'))):
+        axis = 'xy'[i]
+        axes[-1].plot(run.push_time, run.push_force[:, i], true_style,
+                      label=f'true push force ({axis})')
+        if run.estimate.size:
+            axes[-1].plot(run.estimate_time, run.estimated_force()[:, i], estimate_style,
+                          label=f'estimated push force ({axis})')
     peak = max(float(np.max(run.push_size, initial=0.0)), 10.0)
     axes[-1].set_ylim(-1.5 * peak, 1.5 * peak)  # estimates after a fall are off the chart
     axes[-1].set_ylabel('push force (N)')

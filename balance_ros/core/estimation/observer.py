@@ -61,7 +61,7 @@ from balance_ros.core.errors import ConfigError
 from balance_ros.core.io.interfaces import check_time, PushEstimate
 from balance_ros.core.model.contact_robot import ContactRobot, Phase
 from balance_ros.core.model.joints import name_indices
-from balance_ros.core.model.push import IMPULSE_DURATION, PushKind
+from balance_ros.core.model.push import IMPULSE_DURATION, PushKind, vector_direction
 from balance_ros.core.model.robot import GRAVITY
 from balance_ros.core.optimization.constrained_lqr import motion_basis
 from balance_ros.core.settings import NON_NEGATIVE, POSITIVE, require, RobotSettings, setting
@@ -560,7 +560,7 @@ class _Observers:
 
 def _size_direction(vector: np.ndarray) -> tuple[float, float]:
     """Horizontal magnitude and push direction (0 forward, clockwise from above positive)."""
-    return float(math.hypot(vector[0], vector[1])), float(math.atan2(-vector[1], vector[0]))
+    return float(math.hypot(vector[0], vector[1])), vector_direction(vector)
 
 
 class _Offset:

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import math
 
 from balance_ros.core.errors import ConfigError
-from balance_ros.core.model.push import PushKind
+from balance_ros.core.model.push import direction_vector, PushKind, vector_direction
 import numpy as np
 
 CLOCK = '/clock'
@@ -73,7 +73,7 @@ class PushWrench:
 
     def to_wrench(self) -> tuple[np.ndarray, np.ndarray]:
         """Force (world) and moment about the sole origin."""
-        f = self.force * np.array([math.cos(self.direction), -math.sin(self.direction), 0.0])
+        f = self.force * direction_vector(self.direction)
         return f, np.cross(np.array([0.0, 0.0, self.height]), f)
 
     @staticmethod
@@ -97,7 +97,7 @@ class PushWrench:
                 f'push moment {m.tolist()} N*m is too large for force {f.tolist()} N: the height '
                 'overflows'
             )
-        return PushWrench(size, height, float(math.atan2(-f[1], f[0])))
+        return PushWrench(size, height, vector_direction(f))
 
 
 def gain_labels(joints: tuple[str, ...], states: tuple[str, ...]) -> tuple[str, str]:

@@ -17,7 +17,9 @@ from balance_ros.core.errors import BagError
 from balance_ros.core.io import interfaces
 from balance_ros.core.io.bag_io import BagReader, deserialize
 from balance_ros.core.model.contact_robot import ContactRobot
-from balance_ros.core.model.push import direction_vector, IMPULSE_DURATION
+from balance_ros.core.model.push import (
+    direction_difference, direction_vector, IMPULSE_DURATION, vector_direction,
+)
 import numpy as np
 
 DETECTION_FORCE = 5.0
@@ -137,6 +139,10 @@ class PushEpisode:
     estimated_size: float
     estimated_height: float
     detection_delay: float
+    true_direction: float
+    estimated_direction: float
+    """Push directions (rad, 0 forward, clockwise from above positive); the estimate's as its
+    size (the settled impulse's, or the circular mean over the constant push)."""
 
     @property
     def size_error(self) -> float:
@@ -147,6 +153,11 @@ class PushEpisode:
     def height_error(self) -> float:
         """Absolute height error (m)."""
         return abs(self.estimated_height - self.true_height)
+
+    @property
+    def direction_error(self) -> float:
+        """Absolute direction error (rad, at most π)."""
+        return abs(direction_difference(self.estimated_direction, self.true_direction))
 
 
 def _episode_bounds(run: RunRecord, active: np.ndarray) -> list[tuple[int, int]]:
@@ -199,6 +210,8 @@ def push_episodes(run: RunRecord) -> list[PushEpisode]:
                 row[interfaces.ESTIMATE_FIELDS.index('size')]) if row is not None else math.nan
             est_height = float(
                 row[interfaces.ESTIMATE_FIELDS.index('height')]) if row is not None else math.nan
+            est_direction = float(row[interfaces.ESTIMATE_FIELDS.index(
+                'direction')]) if row is not None else math.nan
         else:
             true_size = float(np.mean(np.linalg.norm(force, axis=1)))
             window = (run.estimate_time >= start + SETTLED_AFTER_ONSET) & (run.estimate_time < end)
@@ -206,8 +219,12 @@ def push_episodes(run: RunRecord) -> list[PushEpisode]:
                 run.estimate_field('force')[window])) if window.any() else math.nan
             est_height = float(np.mean(
                 run.estimate_field('height')[window])) if window.any() else math.nan
+            directions = run.estimate_field('direction')[window]
+            est_direction = vector_direction(np.sum(
+                [direction_vector(d) for d in directions], axis=0)) if window.any() else math.nan
         episodes.append(PushEpisode(float(start), float(end), impulsive, true_size, height,
-                                    est_size, est_height, delay))
+                                    est_size, est_height, delay,
+                                    vector_direction(np.sum(force, axis=0)), est_direction))
     return episodes
 
 

@@ -67,6 +67,21 @@ def direction_vector(direction: float) -> np.ndarray:
     return np.array([math.cos(direction), -math.sin(direction), 0.0])
 
 
+def vector_direction(vector: np.ndarray) -> float:
+    """
+    Return the push direction (rad) of a horizontal vector (2,) or (3,).
+
+    The inverse of :func:`direction_vector`: 0 forward, clockwise from above positive.
+    """
+    return float(math.atan2(-vector[1], vector[0]))
+
+
+def direction_difference(a: float, b: float) -> float:
+    """Return a − b (rad), wrapped to (−π, π]."""
+    difference = math.remainder(a - b, 2.0 * math.pi)
+    return math.pi if difference == -math.pi else difference
+
+
 def signed_push(kind: PushKind, signed_size: float, height: float, **kwargs: float) -> Push:
     """Return a sagittal-plane push from a signed size: positive forward, negative backward."""
     direction = 0.0 if signed_size >= 0 else math.pi
