@@ -13,8 +13,8 @@ from balance_ros.core.control.lqr_tables import upright_lqr_tables
 from balance_ros.core.control.safety import (
     Cleared, ControllerSettings, DESIRED_REJECTED, FOOT_STALE, GAINS_REJECTED, guard_torque,
     JOINT_REJECTED, match_gains, match_joint_state, OUT_OF_ORDER, Output, Problem, SafeController,
-    SCHEDULE_LATE, SCHEDULE_STALE, STALE, startup_schedule, TORQUE_NOT_FINITE, WRENCH_LATE,
-    WRENCH_REJECTED,
+    SCHEDULE_LATE, SCHEDULE_LOST, SCHEDULE_STALE, STALE, startup_schedule, TORQUE_NOT_FINITE,
+    WRENCH_LATE, WRENCH_REJECTED,
 )
 from balance_ros.core.errors import ConfigError, TableError
 from balance_ros.core.io.interfaces import gain_labels, stamp_label, stamp_seconds
@@ -426,6 +426,28 @@ def test_lockstep_commands_each_state_with_the_schedule_of_the_previous(
                                _with(table, sagittal, (0.04, 0.0), 0.03))
     np.testing.assert_allclose(feed(controller, 1.03, (0.05, 0.0), now=10.04).command,
                                _with(table, sagittal, (0.05, 0.0), 0.04))
+
+
+def test_a_lost_schedule_is_reported(sagittal: ContactRobot, table: GainTable) -> None:
+    """
+    A newer schedule but not the one a waiting joint state needs: commanded, "schedule lost".
+
+    With the newest older one (a transient-local reader lost two in a push in a CI run, and the
+    command went out silently on the no-push gains); the next complete one clears it.
+    """
+    controller = make(sagittal, table)
+    _desired(controller, 0.5, 0.01)
+    feed(controller, 1.0, (0.02, 0.0), now=10.0)
+    _desired(controller, 1.0, 0.02)
+    feed(controller, 1.01, (0.03, 0.0), now=10.01)
+    assert feed(controller, 1.02, (0.04, 0.0), now=10.02).command is None  # needs 1.01: lost
+    out = _desired(controller, 1.02, 0.05)
+    np.testing.assert_allclose(out.command, _with(table, sagittal, (0.04, 0.0), 0.02))
+    assert SCHEDULE_LOST in keys(out, Problem)
+    assert SCHEDULE_LATE in keys(out, Cleared)
+    out = feed(controller, 1.03, (0.05, 0.0), now=10.03)
+    np.testing.assert_allclose(out.command, _with(table, sagittal, (0.05, 0.0), 0.05))
+    assert SCHEDULE_LOST in keys(out, Cleared)
 
 
 def test_schedule_timeout_commands_with_the_newest(sagittal: ContactRobot,

@@ -37,7 +37,7 @@ from balance_ros.core.io import interfaces
 from balance_ros.core.io.interfaces import (
     ESTIMATE_FIELDS, ESTIMATE_LABEL, gain_labels, PushWrench, stamp_label,
 )
-from balance_ros.nodes.common import LATCHED_READER, RELIABLE
+from balance_ros.nodes.common import LATCHED, RELIABLE
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from factory import REPO, robot
@@ -352,8 +352,8 @@ class ControllerPeer(Peer):
         self.wrench = n.create_publisher(WrenchStamped, FOOT, RELIABLE)
         # keep-last 100 (not the scheduler's depth 1), so that a burst is not overwritten before
         # delivery
-        self.gains = n.create_publisher(Float64MultiArray, interfaces.GAINS, LATCHED_READER)
-        self.desired = n.create_publisher(JointState, interfaces.DESIRED_STATE, LATCHED_READER)
+        self.gains = n.create_publisher(Float64MultiArray, interfaces.GAINS, LATCHED)
+        self.desired = n.create_publisher(JointState, interfaces.DESIRED_STATE, LATCHED)
         self.commands: list[np.ndarray] = []
         self.command_sub = n.create_subscription(Float64MultiArray, interfaces.EFFORT_COMMANDS,
                                                  self._on_command, RELIABLE)
@@ -701,9 +701,9 @@ class SchedulerPeer(Peer):
         self.gains: list[Float64MultiArray] = []
         self.desired_stamps: set[int] = set()
         self.gains_sub = n.create_subscription(Float64MultiArray, interfaces.GAINS, self._on_gains,
-                                               LATCHED_READER)
+                                               LATCHED)
         self.desired_sub = n.create_subscription(JointState, interfaces.DESIRED_STATE,
-                                                 self._on_desired, LATCHED_READER)
+                                                 self._on_desired, LATCHED)
         self.cursor = 1000 * PERIOD_NS
         self.spin_until(
             lambda: self.estimate.get_subscription_count() >= 1 and self.gains_sub.

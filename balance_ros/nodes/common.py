@@ -55,12 +55,6 @@ LATCHED = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=LATCHED_QOS.depth,
 )
 """QoS for values a late subscriber still needs (the current gains and desired state)."""
-LATCHED_READER = QoSProfile(
-    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL,
-    history=HistoryPolicy.KEEP_LAST, depth=100,
-)
-"""A subscriber's QoS of latched topics that must not lose one (the controller pairs every
-schedule by stamp): it gets the current value when it joins, then every one, as RELIABLE."""
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 

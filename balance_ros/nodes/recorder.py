@@ -24,7 +24,9 @@ import sys
 from balance_ros.core.errors import BagError
 from balance_ros.core.io import interfaces
 from balance_ros.core.io.bag_io import BagWriter, QosProfile
-from balance_ros.core.io.recording import message_class, offered_qos, RecorderSettings, SUITE_QOS
+from balance_ros.core.io.recording import (
+    message_class, offered_qos, RecorderSettings, stamp_to_ns, SUITE_QOS,
+)
 from balance_ros.nodes.common import Diagnostics, ERROR, read_settings, run
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -69,6 +71,9 @@ class Recorder(Node):
         clock = 'sim time (/clock)' if sim_time else 'system time'
         self._before_clock: list[tuple[str, bytes]] | None = [] if sim_time else None
         """Messages taken before sim time began (None once it has, or without sim time)."""
+        self._sim_time = sim_time
+        self._tick = 0
+        """The newest /clock recorded (ns; sim time only)."""
         self._writer = BagWriter(
             self.settings.output_path(), overwrite=self.settings.overwrite,
             custom_data={'recorder': 'balance_ros recorder', 'log_time':
@@ -93,14 +98,17 @@ class Recorder(Node):
             f'recording {len(topics)} topics to {self._writer.directory} (log time: {clock})')
 
     def _append(self, topic: str, data: bytes) -> None:
-        now = self.get_clock().now().nanoseconds
+        if topic == interfaces.CLOCK and self._sim_time:
+            # rclpy's time source takes /clock on a subscription of its own, which may not have
+            # taken this tick yet (a joint state logged at 0 after the first tick, in a CI run):
+            # no log time falls behind the newest tick recorded
+            tick = deserialize_message(data, ClockMessage).clock
+            self._tick = max(self._tick, stamp_to_ns(tick.sec, tick.nanosec))
+        now = max(self.get_clock().now().nanoseconds, self._tick)
         if self._before_clock is not None:
             if topic != interfaces.CLOCK and now == 0:
                 self._before_clock.append((topic, data))
                 return
-            if topic == interfaces.CLOCK:  # rclpy's time source may not have taken this tick yet
-                tick = deserialize_message(data, ClockMessage).clock
-                now = max(now, tick.sec * 1_000_000_000 + tick.nanosec)
             for held_topic, held_data in self._before_clock:  # in the order they came
                 self._writer.write(held_topic, held_data, now)
             self._before_clock = None

@@ -2,7 +2,8 @@
 torque_controller node: u = clip(u_d − K(x − x_d)) on every valid joint state, safety first.
 
 Subscribes /joint_states and every foot's wrench (``foot_wrench_topics``; reliable),
-/gain_scheduler/gains and /gain_scheduler/desired_state (latched: x_d, and u_d in its efforts);
+/gain_scheduler/gains and /gain_scheduler/desired_state (x_d, and u_d in its efforts; latched by
+the scheduler, read volatile);
 publishes /effort_controller/commands in the order of the ``joints`` parameter, each foot's joints
 clipped by that foot's measured normal force.  Validation, lockstep pairing, fallback and the
 torque guard live in :mod:`balance_ros.core.control.safety` (its docstring lists the documented
@@ -25,7 +26,7 @@ from balance_ros.core.io.interfaces import (
     DESIRED_STATE, EFFORT_COMMANDS, GAINS, JOINT_STATES, stamp_seconds,
 )
 from balance_ros.nodes.common import (
-    Diagnostics, ERROR, LATCHED_READER, load_model, read_settings, RELIABLE, resolve_path, run,
+    Diagnostics, ERROR, load_model, read_settings, RELIABLE, resolve_path, run,
     WARN,
 )
 from builtin_interfaces.msg import Time
@@ -57,8 +58,10 @@ class TorqueController(Node):
         for foot, topic in zip(self._core.feet, settings.foot_topics(self._core.feet)):
             self.create_subscription(WrenchStamped, topic,
                                      functools.partial(self._on_wrench, foot), RELIABLE)
-        self.create_subscription(Float64MultiArray, GAINS, self._on_gains, LATCHED_READER)
-        self.create_subscription(JointState, DESIRED_STATE, self._on_desired, LATCHED_READER)
+        # volatile: a transient-local reader lost schedules mid-run (Fast DDS), and the controller
+        # starts on its own startup schedule anyway
+        self.create_subscription(Float64MultiArray, GAINS, self._on_gains, RELIABLE)
+        self.create_subscription(JointState, DESIRED_STATE, self._on_desired, RELIABLE)
         self.create_subscription(JointState, JOINT_STATES, self._on_joint_state, RELIABLE)
         self.create_timer(settings.control_period, self._on_tick, clock=self._steady)
 

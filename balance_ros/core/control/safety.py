@@ -42,7 +42,9 @@ fresh foot wrench, a command paired in time, a finite torque):
   goes out at once when a schedule stamped ≥ t_k and those wrenches are held (in a healthy loop
   the schedule arrived during the previous period), else as soon as the missing ones arrive, or
   at the first timer tick after ``schedule_timeout`` (wall) with the newest held (``schedule
-  late``, or ``foot wrench late`` when only wrenches were missing).  Only feet that have sent a
+  late``, or ``foot wrench late`` when only wrenches were missing).  When a newer schedule is
+  held but not that of t_k (lost on its way), the command uses the newest older one and reports
+  ``schedule lost``.  Only feet that have sent a
   valid wrench are waited for (a stack without a foot's sensor is not held up).  A joint state
   arriving while another still waits replaces it and is commanded at once (late).  The first
   joint state (and the first after a stale episode) does not wait for a schedule: it uses the
@@ -96,6 +98,7 @@ DESIRED_REJECTED = 'desired state rejected'
 WRENCH_REJECTED = 'foot wrench rejected'
 FOOT_STALE = 'foot load stale'
 SCHEDULE_LATE = 'schedule late'
+SCHEDULE_LOST = 'schedule lost'
 WRENCH_LATE = 'foot wrench late'
 SCHEDULE_STALE = 'schedule stale'
 TORQUE_NOT_FINITE = 'torque not finite'
@@ -477,6 +480,14 @@ class SafeController:
             return Output(None, tuple(events))
         self._pending = None
         events += [Cleared(SCHEDULE_LATE), Cleared(WRENCH_LATE)]
+        used = max((t for t, _ in self._held if t <= pending.until), default=math.inf)
+        if used < pending.needs:  # a newer schedule came, but not this joint state's
+            events.append(Problem(
+                SCHEDULE_LOST, f'no schedule stamped {pending.needs} arrived (a newer one did): '
+                f'commanded the joint state stamped {pending.stamp} with the one stamped {used}',
+                values={'stamp': pending.stamp, 'used': used}))
+        else:
+            events.append(Cleared(SCHEDULE_LOST))
         return self._command(pending.stamp, pending.state, self._schedule_until(pending.until),
                              events)
 
