@@ -2,22 +2,32 @@
 Recovery benchmark: the largest head push each controller recovers from, against reference limits.
 
     python benchmarks/recovery.py [--json] [--model sagittal|lateral] [--config FILE]
-    [--actuator-limited]
-                                  [--profile NAME|FILE]
+                                  [--actuator-limited] [--profile NAME|FILE]
+    python benchmarks/recovery.py --model 3d [--json] [--config FILE] [--directions N]
+                                  [--columns C ...] [--workers N | --scheduler tcp://HOST:PORT]
 
 Rows are push cases, columns controller × criterion ('paper': joint limits and at rest at the
 end; 'physical': also the foot's friction, no pull and centre of pressure on the sole).  Each
 figure is followed by its ratio to the reference limit.  With --profile (sagittal), a second
 table: the fixed upright LQR, the oracle scheduled and the suite in the suite's own simulator,
 each nominal beside the profile's robot.  The logic is balance_ros.core.optimization.benchmark.
+
+The 3-D model's benchmark is its fall boundary (balance_ros.core.optimization.fall_boundary): per
+push kind and direction (16 around the circle), the largest head push each controller recovers
+from by the physical criterion, and the reference limit; as JSON, the lists
+``fall_boundary_constant`` and ``fall_boundary_impulse`` of ``{direction, lqr_upright, scheduled,
+suite, limit, mirrored_from}``.  Its jobs run on Dask (``--workers``, ``--scheduler``); draw it
+with ``balance-report --fall-boundary FILE``.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 from pathlib import Path
 import sys
+import time
 from typing import Any
 
 from balance_ros.core.dynamics.profile import find_profile
@@ -25,8 +35,11 @@ from balance_ros.core.errors import BalanceError, ConfigError
 from balance_ros.core.model.contact_robot import load_robot
 from balance_ros.core.model.push import PushKind
 from balance_ros.core.optimization import benchmark, contact_benchmark
+from balance_ros.core.optimization import fall_boundary
 from balance_ros.core.optimization.benchmark import CRITERIA
+from balance_ros.core.optimization.config import load_optimize_config
 from balance_ros.core.optimization.reference_limit import load_reference_limits
+from balance_ros.tools.parallel import run_in_workers, SCHEDULER_HELP
 from tqdm import tqdm
 
 # Reference limits: the largest push any controller within the same joint and torque limits
@@ -43,6 +56,7 @@ CONFIG_DIR = Path(__file__).resolve().parent.parent / 'config'
 MODELS = {
     'sagittal': (benchmark, CONFIG_DIR / 'optimize_sagittal.yaml'),
     'lateral': (contact_benchmark, CONFIG_DIR / 'optimize_lateral.yaml'),
+    '3d': (fall_boundary, CONFIG_DIR / 'optimize_3d.yaml'),
 }
 """Each model's benchmark module (its CASES, CONTROLLERS, SUITE and runner) and config."""
 LATERAL_LIMITS = CONFIG_DIR / 'reference_limits_lateral.json'
@@ -114,6 +128,44 @@ def format_closed_loop(closed: dict[str, Any], module: Any) -> str:
     return '\n'.join(lines)
 
 
+def run_fall_boundary(config: Path, directions: int, columns: list[str], workers: int,
+                      scheduler: str | None) -> dict[str, Any]:
+    """Return the fall-boundary document of a contact model's config, its jobs run on Dask."""
+    robot = load_optimize_config(config).load_model()
+    angles = fall_boundary.boundary_directions(directions)
+    kinds = list(PushKind)
+    jobs = fall_boundary.boundary_jobs(robot, angles, kinds, columns)
+    began = time.perf_counter()
+    results = run_in_workers(fall_boundary.run_boundary_job,
+                             {job: (str(config), 'config', job) for job in jobs}, workers,
+                             len(jobs), 'fall boundary', 'job', scheduler)
+    document = fall_boundary.assemble_boundary(robot, angles, kinds, results)
+    document['run'] = {'seconds': round(time.perf_counter() - began, 1), 'jobs': len(jobs),
+                       'workers': workers if scheduler is None else scheduler,
+                       'config': str(config)}
+    return document
+
+
+def format_boundary(document: dict[str, Any]) -> str:
+    """Return a fall-boundary document as one text table per push kind."""
+    columns = (*fall_boundary.COLUMNS, fall_boundary.LIMIT)
+    lines = [f"fall boundary of the {document['model']} model: largest head push recovered, "
+             f"{document['criterion']} criterion"]
+    for kind in PushKind:
+        rows = fall_boundary.boundary_rows(document, kind)
+        lines += ['', f'{kind.value} ({UNITS[kind]})',
+                  f"{'direction':<12}" + ''.join(f'{c:<{CELL}}' for c in columns)]
+        for row in rows:
+            cells = ['-' if row[c] is None else f'{row[c]:.2f}' for c in columns]
+            mirrored = '' if row['mirrored_from'] is None else (
+                f"  (mirror of {math.degrees(row['mirrored_from']):+.1f}°)")
+            lines.append(f"{math.degrees(row['direction']):+7.1f}°    "
+                         + ''.join(f'{c:<{CELL}}' for c in cells) + mirrored)
+    run = document['run']
+    lines += ['', f"{run['jobs']} jobs in {run['seconds']:.0f} s on {run['workers']} worker(s)"]
+    return '\n'.join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the benchmark and print the table (or one JSON object with --json)."""
     parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
@@ -131,9 +183,31 @@ def main(argv: list[str] | None = None) -> int:
         help='sagittal: also measure the closed-loop controllers on this robot profile (a file, '
         f'or a name in {PROFILES}: nominal, realistic, ...) beside the ideal robot; several '
         f'times longer')
+    boundary = parser.add_argument_group('the 3-D fall boundary')
+    boundary.add_argument('--directions', type=int, default=fall_boundary.COUNT,
+                          help='push directions around the circle (default %(default)s)')
+    boundary.add_argument(
+        '--columns', nargs='+', default=[*fall_boundary.COLUMNS, fall_boundary.LIMIT],
+        choices=[*fall_boundary.COLUMNS, fall_boundary.LIMIT],
+        help='what to measure (default: all; lqr_upright and limit need no gain tables)')
+    boundary.add_argument('--workers', type=int, default=2,
+                          help='local Dask workers (default %(default)s; 0: in this process)')
+    boundary.add_argument('--scheduler', metavar='tcp://HOST:PORT', help=SCHEDULER_HELP)
     args = parser.parse_args(argv)
     module, default_config = MODELS[args.model]
     config = args.config or default_config
+    if module is fall_boundary:
+        try:
+            if args.profile is not None or args.actuator_limited:
+                raise ConfigError('--profile and --actuator-limited are not options of the 3-D '
+                                  'fall boundary')
+            document = run_fall_boundary(config, args.directions, args.columns, args.workers,
+                                         args.scheduler)
+        except BalanceError as exc:
+            print(f'recovery: {exc}', file=sys.stderr)
+            return 2
+        print(json.dumps(document, indent=1) if args.json else format_boundary(document))
+        return 0
     try:
         limits = reference_limits(args.model)
         if args.profile is not None and args.model != 'sagittal':

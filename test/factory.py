@@ -68,6 +68,15 @@ CASES = (ModelCase('sagittal', ('ankle', 'hip'), 48.966, 1.4918, 2, 0.0),
          )
 
 
+def benchmark_script(name: str):
+    """Return benchmarks/<name>.py as a module (benchmarks/ is no package)."""
+    import importlib.util
+    spec = importlib.util.spec_from_file_location(name, REPO / 'benchmarks' / f'{name}.py')
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 @cache
 def robot(name: str):
     """Return the loaded model of a case (once per test session)."""

@@ -6,7 +6,6 @@ mass-error sweep, and the CLI options that run them.
 """
 from __future__ import annotations
 
-import importlib.util
 import math
 from pathlib import Path
 
@@ -20,7 +19,7 @@ from balance_ros.core.optimization.benchmark import (
     load_bench, mass_error_sweep, PUSH_START, SUITE,
 )
 from balance_ros.tools import report
-from factory import REPO
+from factory import benchmark_script, REPO
 import numpy as np
 import pytest
 
@@ -33,14 +32,6 @@ COARSEST = {PushKind.IMPULSE: 5.0, PushKind.CONSTANT: 25.0}
 @pytest.fixture(scope='module')
 def bench() -> Bench:
     return load_bench(REPO / 'config' / 'optimize_sagittal.yaml')
-
-
-def recovery_cli():
-    """benchmarks/recovery.py as a module (benchmarks/ is no package)."""
-    spec = importlib.util.spec_from_file_location('recovery', REPO / 'benchmarks' / 'recovery.py')
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 # ---- the policies
@@ -191,7 +182,7 @@ def test_benchmark_jobs_count_every_progress_call() -> None:
 
 
 def test_recovery_profile_of_unknown_name_fails_naming_it(capsys: pytest.CaptureFixture) -> None:
-    cli = recovery_cli()
+    cli = benchmark_script('recovery')
     assert cli.main(['--profile', 'realistik']) == 2
     err = capsys.readouterr().err
     assert "unknown robot profile 'realistik'" in err and 'nominal, realistic' in err
@@ -201,7 +192,7 @@ def test_recovery_profile_of_unknown_name_fails_naming_it(capsys: pytest.Capture
 
 def test_recovery_formats_the_closed_loop_table_side_by_side() -> None:
     """Each controller's cell is its nominal figure, then its figure on the profile's robot."""
-    cli = recovery_cli()
+    cli = benchmark_script('recovery')
     limits = {
         SUITE: {'paper': 11.2, 'physical': 9.7}, 'lqr_upright': {'paper': 10.0, 'physical': 10.0},
         'scheduled': {'paper': 13.0, 'physical': 12.5}

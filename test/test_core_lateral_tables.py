@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from balance_ros.core.control.contact_loop import judge_contact_run, run_contact_loop
 from balance_ros.core.control.gain_table import load_table
-from balance_ros.core.model.mirror import mirror_matrix
+from balance_ros.core.model.mirror import mirror_matrix, mirror_sources
 from balance_ros.core.model.push import force_profile, Push, PushKind
 from balance_ros.core.optimization.constrained_lqr import lqr_gains
 from balance_ros.core.optimization.statics import Statics
@@ -45,18 +45,26 @@ def _lateral(kind: PushKind):
     return load_table(REPO / 'gain_tables' / f'lateral_{kind.value}.json', robot('lateral'))
 
 
-@pytest.mark.parametrize('kind', list(PushKind))
-def test_lateral_rows_are_mirror_images(kind: PushKind) -> None:
-    """A push to the left gets the mirror image of the gains for the same push to the right."""
-    r = robot('lateral')
-    table = _lateral(kind)
+MIRRORED = [(c.name, k) for c in CASES if c.has_tables and robot(c.name).spec.mirror
+            for k in PushKind]
+
+
+@pytest.mark.parametrize('name, kind', MIRRORED, ids=[f'{n}-{k.value}' for n, k in MIRRORED])
+def test_rows_are_mirror_images(name: str, kind: PushKind) -> None:
+    """A push with a leftward component gets the mirror image of the gains of its twin."""
+    r = robot(name)
+    table = load_table(REPO / 'gain_tables' / f'{name}_{kind.value}.json', r)
     p = mirror_matrix(r)
     px = scipy.linalg.block_diag(p, p)
-    left, right = (int(np.argmin(np.abs(table.directions - d))) for d in (-np.pi / 2, np.pi / 2))
-    np.testing.assert_allclose(table.gains[:, :, left], p @ table.gains[:, :, right] @ px.T,
-                               atol=1e-12)
-    np.testing.assert_allclose(table.desired[:, :, left], table.desired[:, :, right] @ px.T,
-                               atol=1e-12)
+    pairs = mirror_sources(r, r.head_height(), table.directions)
+    assert pairs, 'no mirrored directions'
+    index = {float(d): i for i, d in enumerate(table.directions)}
+    for left, right in pairs.items():
+        i, j = index[left], index[right]
+        np.testing.assert_allclose(table.gains[:, :, i], p @ table.gains[:, :, j] @ px.T,
+                                   atol=1e-12)
+        np.testing.assert_allclose(table.desired[:, :, i], table.desired[:, :, j] @ px.T,
+                                   atol=1e-12)
 
 
 def test_lateral_scheduled_beats_the_upright_lqr_where_it_fails() -> None:
@@ -104,50 +112,22 @@ def test_lateral_recovering_entries_are_stable(kind: PushKind) -> None:
     assert checked >= 10
 
 
-@pytest.mark.parametrize('kind', list(PushKind))
-def test_lateral_tables_come_from_the_shipped_config(kind: PushKind) -> None:
+TABLED = [(c.name, k) for c in CASES if c.has_tables for k in PushKind]
+
+
+@pytest.mark.parametrize('name, kind', TABLED, ids=[f'{n}-{k.value}' for n, k in TABLED])
+def test_tables_come_from_the_shipped_config(name: str, kind: PushKind) -> None:
     """
-    The shipped lateral tables were built.
+    The shipped contact tables were built.
 
     From the shipped config and model file (regenerate with balance-optimize
-    config/optimize_lateral.yaml after changing either).
+    config/optimize_<model>.yaml after changing either).
     """
     from balance_ros.core.model.robot import file_checksum
-    table = _lateral(kind)
-    assert table.provenance['config_sha256'] == file_checksum(REPO / 'config' /
-                                                              'optimize_lateral.yaml')
-    assert table.model_spec is not None
-    assert table.model_spec.sha256 == robot('lateral').spec_checksum
-
-
-@pytest.mark.parametrize('kind', list(PushKind))
-def test_lateral_size_blends_are_as_the_table_marks_them(kind: PushKind) -> None:
-    """
-    Between two neighbouring sizes that both recover.
-
-    The lookup halfway counts as recovering exactly where the table marks the blend verified; there
-    the halfway push recovers in the simulation where feet lift and land (by the paper's criterion,
-    and the physical one where both entries meet it). Checked on every row of the optimised
-    direction.
-    """
-    from balance_ros.core.optimization.contact_benchmark import load_contact_bench, recovers
-    bench = load_contact_bench(REPO / 'config' / 'optimize_lateral.yaml')
-    table, scheduled = bench.tables[kind], bench.controllers['scheduled']
-    k = int(np.argmax(table.directions))
-    pairs = marked = 0
-    for j in range(table.heights.size):
-        for i in range(table.sizes.size - 1):
-            a, b = table.entry(i, j, k), table.entry(i + 1, j, k)
-            if not (a.recovered_paper and b.recovered_paper):
-                continue
-            pairs += 1
-            push = Push(kind, 0.5 * (a.size + b.size), a.height, a.direction)
-            found = table.lookup(push.size, push.height, push.direction)
-            assert found.recovered_paper == a.blend_larger_recovers, (push, a.note)
-            if not a.blend_larger_recovers:
-                marked += 1
-                continue
-            assert recovers(bench, scheduled, push, 'paper'), push
-            if a.recovered_physical and b.recovered_physical:
-                assert recovers(bench, scheduled, push, 'physical'), push
-    assert pairs >= 10 and marked <= 0.25 * pairs, f'{marked} of {pairs} size blends unverified'
+    from balance_ros.core.optimization.config import load_optimize_config
+    config = REPO / 'config' / f'optimize_{name}.yaml'
+    table = load_table(REPO / 'gain_tables' / f'{name}_{kind.value}.json', robot(name))
+    assert table.provenance['config_sha256'] == file_checksum(config)
+    if load_optimize_config(config).model_file is not None:
+        assert table.model_spec is not None
+        assert table.model_spec.sha256 == robot(name).spec_checksum

@@ -20,7 +20,7 @@ import time
 
 from balance_ros.core.control.gain_table import GainTable, load_table, ModelSpecFile, TableEntry
 from balance_ros.core.errors import BalanceError
-from balance_ros.core.model.mirror import mirror_direction, mirror_gains
+from balance_ros.core.model.mirror import mirror_gains, mirror_sources
 from balance_ros.core.model.push import IMPULSE_DURATION, Push, PushKind
 from balance_ros.core.model.robot import file_checksum
 from balance_ros.core.optimization.config import load_optimize_config, OptimizeConfig, TableSpec
@@ -55,32 +55,13 @@ def _mirrored(config: OptimizeConfig, spec: TableSpec) -> dict[tuple[float, floa
     """
     Rows (height, direction) that are the mirror images of others (-> the source direction).
 
-    For a mirror-symmetric model (its model file's ``mirror``) a row of direction α is the mirror
-    image of the row of −α at the same height when the push point lies on the mirror plane
-    (y = 0 at upright); only the source rows (the larger direction) are optimised.
+    Only the source rows (the larger direction) are optimised (:func:`mirror_sources`).
     """
     if config.model_file is None:
         return {}
     model = config.load_model()
-    if not model.spec.mirror:
-        return {}
-    mirrored = {}
-    for height in spec.heights:
-        if abs(_upright_point(model, height)[1]) > 1e-9:
-            continue
-        for direction in spec.directions:
-            source = mirror_direction(direction)
-            if source > direction and any(abs(source - d) < 1e-12 for d in spec.directions):
-                mirrored[(height, direction)] = source
-    return mirrored
-
-
-def _upright_point(model, height: float) -> np.ndarray:
-    """World position (3,) at upright of the point a push at ``height`` acts on."""
-    point = model.push_point(height)
-    data = model.pin_model.createData()
-    pinocchio.forwardKinematics(model.pin_model, data, model.q_neutral)
-    return np.asarray(data.oMi[point.joint_id].act(point.local_point))
+    return {(height, direction): source for height in spec.heights
+            for direction, source in mirror_sources(model, height, spec.directions).items()}
 
 
 def _mirror_rows(config: OptimizeConfig, spec: TableSpec,

@@ -10,6 +10,12 @@ Lateral (``--model lateral``): the scheduled controller's left-leg joints and to
 for impulses (paper Fig. 7) and constant pushes (Fig. 8) at the head, at the paper's sizes where
 the robot recovers from them and, where it does not, at sizes spread up to the largest it does.
 
+3-D fall boundary (``--fall-boundary FILE``, instead of the figures above): paper Fig. 10 from
+the JSON of ``python benchmarks/recovery.py --model 3d --json``, as fig10_fall_boundary.png: the
+largest head push recovered in each direction (a top view, forward up, the robot's right to the
+right), one curve per controller and the reference limit, constant pushes and impulses side by
+side.
+
 Mass-error sweep (``--mass-sweep``, sagittal, instead of the figures above): the largest head push
 recovered (physical criterion) by the fixed upright LQR, the oracle scheduled and the node suite
 in the suite's simulator against a signed error of every link's mass, as mass_sweep.png and the
@@ -39,6 +45,7 @@ from balance_ros.core.optimization.benchmark import (
 )
 from balance_ros.core.optimization.contact_benchmark import ContactBench, load_contact_bench
 from balance_ros.core.optimization.evaluation import judge
+from balance_ros.core.optimization.fall_boundary import boundary_rows, COLUMNS, LIMIT
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.ticker import FuncFormatter
@@ -56,6 +63,9 @@ LATERAL_JOINTS = ('left_ankle', 'left_knee', 'left_hip', 'waist')
 """What paper Figs. 7 and 8 show: the left leg's joints and the torso (the waist joint)."""
 UNITS = {PushKind.IMPULSE: 'N·s', PushKind.CONSTANT: 'N'}
 BOUNDARY_CONTROLLERS = {'scheduled': 'scheduled', 'lqr_upright': 'upright LQR'}
+KIND_NAMES = {PushKind.IMPULSE: 'impulses', PushKind.CONSTANT: 'constant pushes'}
+BOUNDARY_LABELS = {'lqr_upright': 'upright LQR', 'scheduled': 'scheduled (push known)',
+                   'suite': 'node suite (push estimated)', LIMIT: 'limit'}
 SWEEP_LABELS = {'lqr_upright': 'fixed upright LQR', 'scheduled': 'scheduled (true push)',
                 'suite': 'node suite (estimated push)'}
 DPI = 120
@@ -275,6 +285,53 @@ def lateral_trajectories_figure(bench: ContactBench, kind: PushKind, sizes: tupl
     return figure
 
 
+def polar_boundary_figure(document: dict, path: str | Path = '<document>') -> Figure:
+    """
+    Paper Fig. 10: one polar panel per push kind of a fall-boundary document.
+
+    Each controller's largest recovered head push against its direction, seen from above with
+    forward up; the limit too where it fits the scale of the controllers (otherwise its range is
+    named in the legend).
+    """
+    figure = Figure(figsize=(11.0, 5.6), layout='constrained')
+    kinds = (PushKind.CONSTANT, PushKind.IMPULSE)
+    axes = [figure.add_subplot(1, len(kinds), i + 1, projection='polar')
+            for i in range(len(kinds))]
+    for ax, kind in zip(axes, kinds):
+        rows = sorted(boundary_rows(document, kind, path), key=lambda row: row['direction'])
+        angles = np.array([row['direction'] for row in rows] + [rows[0]['direction']])
+        drawn = [c for c in COLUMNS if any(row[c] is not None for row in rows)]
+        scale = 1.2 * max((row[c] for c in drawn for row in rows if row[c] is not None),
+                          default=1.0)
+        for index, column in enumerate((*drawn, LIMIT)):
+            values = [row[column] for row in rows]
+            if any(v is None for v in values):
+                if column == LIMIT:
+                    continue
+                raise ConfigError(f'{path}: fall_boundary_{kind.value} has {column} for some '
+                                  f'directions only')
+            label = BOUNDARY_LABELS[column]
+            style = ({'color': 'k', 'ls': '--'} if column == LIMIT else
+                     {'color': f'C{index}', 'marker': 'o', 'ms': 3})
+            if column == LIMIT and max(values) > scale:
+                span = (f'{max(values):.0f} {UNITS[kind]} in every direction'
+                        if max(values) - min(values) < 0.5 else
+                        f'{min(values):.0f}–{max(values):.0f} {UNITS[kind]}')
+                ax.plot([], [], label=f'{label}: {span}, off this scale', **style)
+                continue
+            ax.plot(angles, values + values[:1], label=label, **style)
+        ax.set_theta_zero_location('N')
+        ax.set_theta_direction(-1)
+        ax.set_rlim(0.0, scale)
+        ax.set_xticks(np.radians(np.arange(0, 360, 45)),
+                      ['forward', '', 'right', '', 'backward', '', 'left', ''])
+        ax.set_title(f'{KIND_NAMES[kind]} at the head ({UNITS[kind]})')
+        ax.legend(loc='upper center', bbox_to_anchor=(0.5, -0.08), fontsize='small')
+    figure.suptitle(f"Fall boundary of the {document.get('model', '?')} model, "
+                    f"{document.get('criterion', '?')} criterion (largest head push recovered)")
+    return figure
+
+
 def write_lateral_figures(bench: ContactBench, output_dir: Path) -> list[Path]:
     """
     Paper Figs.
@@ -336,6 +393,16 @@ def write_mass_sweep(bench: Bench, output_dir: Path, errors: tuple[float, ...],
     return [_save(mass_sweep_figure(sweep), output_dir / 'mass_sweep.png'), data]
 
 
+def write_boundary_figure(path: Path, output_dir: Path) -> Path:
+    """Draw fig10_fall_boundary.png from a fall-boundary JSON file; returns its path."""
+    try:
+        document = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise ConfigError(f'{path}: cannot read a fall-boundary document: {exc}') from exc
+    output_dir.mkdir(parents=True, exist_ok=True)
+    return _save(polar_boundary_figure(document, path), output_dir / 'fig10_fall_boundary.png')
+
+
 def write_figures(bench: Bench, output_dir: Path) -> list[Path]:
     """Write every figure into ``output_dir``; returns the paths written."""
     output_dir.mkdir(parents=True, exist_ok=True)
@@ -364,6 +431,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--output-dir', type=Path, default=Path('out/figures'),
                         help='directory for the PNG files (default: %(default)s)')
     parser.add_argument(
+        '--fall-boundary', type=Path, metavar='FILE',
+        help="instead of the model's figures, paper Fig. 10 (fig10_fall_boundary.png) from the "
+        'JSON of: python benchmarks/recovery.py --model 3d --json')
+    parser.add_argument(
         '--mass-sweep', action='store_true',
         help="sagittal: instead of the paper's figures, the largest head push recovered (physical "
         'criterion, impulse and constant forward) by the fixed upright LQR, the oracle '
@@ -387,7 +458,9 @@ def main(argv: list[str] | None = None) -> int:
             raise ConfigError('--mass-sweep is for the sagittal model')
         if args.profile is not None and not args.mass_sweep:
             raise ConfigError('--profile is an option of --mass-sweep')
-        if args.model == 'lateral':
+        if args.fall_boundary is not None:
+            paths = [write_boundary_figure(args.fall_boundary, args.output_dir)]
+        elif args.model == 'lateral':
             paths = write_lateral_figures(load_contact_bench(config), args.output_dir)
         elif args.mass_sweep:
             base = NOMINAL if args.profile is None else find_profile(args.profile, config.parent /

@@ -9,9 +9,12 @@ a gain K that answers a push answers its mirror image as P K P_xᵀ.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 from balance_ros.core.errors import ConfigError
 from balance_ros.core.model.contact_robot import ContactRobot
 import numpy as np
+import pinocchio
 import scipy.linalg
 
 
@@ -29,6 +32,35 @@ def mirror_matrix(robot: ContactRobot) -> np.ndarray:
 def mirror_direction(direction: float) -> float:
     """Return the direction (rad) of a push's mirror image: α → −α."""
     return -direction
+
+
+def mirror_sources(robot: ContactRobot, height: float,
+                   directions: Iterable[float]) -> dict[float, float]:
+    """
+    Return the directions whose pushes at ``height`` are mirror images of others' (→ the source).
+
+    Empty unless the model is mirror-symmetric (its model file's ``mirror``) and the push point at
+    ``height`` lies on the mirror plane (y = 0 at upright); then a direction α < 0 whose mirror
+    image −α is among ``directions`` maps to it (the source is the larger of the two).
+    """
+    if not robot.spec.mirror or abs(_upright_point(robot, height)[1]) > 1e-9:
+        return {}
+    directions = list(directions)
+    sources = {}
+    for direction in directions:
+        source = mirror_direction(direction)
+        match = [d for d in directions if abs(source - d) < 1e-12]
+        if source > direction and match:
+            sources[direction] = match[0]
+    return sources
+
+
+def _upright_point(robot: ContactRobot, height: float) -> np.ndarray:
+    """World position (3,) at upright of the point a push at ``height`` acts on."""
+    point = robot.push_point(height)
+    data = robot.pin_model.createData()
+    pinocchio.forwardKinematics(robot.pin_model, data, robot.q_neutral)
+    return np.asarray(data.oMi[point.joint_id].act(point.local_point))
 
 
 def mirror_gains(robot: ContactRobot, gains: np.ndarray, desired: np.ndarray,

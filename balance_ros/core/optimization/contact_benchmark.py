@@ -66,17 +66,20 @@ class ContactBench:
         return self.problems.model.head_height()
 
 
-def load_contact_bench(config_path: str | Path,
-                       cop_margin: float | None | str = 'config') -> ContactBench:
+def load_contact_bench(config_path: str | Path, cop_margin: float | None | str = 'config',
+                       with_tables: bool = True) -> ContactBench:
     """
     Return the config's contact model, its shipped tables and the controllers.
 
     ``cop_margin``: the torque clip's margin ('config': the config's; None: actuator limits only).
+    Without ``with_tables`` the tables are not loaded (they may not exist yet) and only
+    ``lqr_upright`` is offered.
     """
     config = load_optimize_config(config_path)
     problems = config.problems()
     robot = problems.model
-    tables = {kind: load_table(config.table(kind).output, robot) for kind in PushKind}
+    tables = ({kind: load_table(config.table(kind).output, robot) for kind in PushKind}
+              if with_tables else {})
     upright = problems.lqr(Push(PushKind.IMPULSE, 0.0, robot.head_height(), 0.0))
 
     def lqr_upright(push: Push) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -87,9 +90,11 @@ def load_contact_bench(config_path: str | Path,
         found = tables[push.kind].lookup(push.size, push.height, push.direction)
         return found.gains, found.desired, found.u_desired
 
+    controllers: dict[str, Controller] = {'lqr_upright': lqr_upright}
+    if with_tables:
+        controllers['scheduled'] = scheduled
     margin = config.rollout.cop_margin if cop_margin == 'config' else cop_margin
-    return ContactBench(problems, tables, {'lqr_upright': lqr_upright, 'scheduled': scheduled},
-                        margin)
+    return ContactBench(problems, tables, controllers, margin)
 
 
 def recovers(bench: ContactBench, controller: Controller, push: Push, criterion: str) -> bool:
@@ -134,19 +139,28 @@ def suite_recovers(bench: ContactBench, push: Push, criterion: str) -> bool:
     return run.recovered if criterion == 'paper' else run.recovered and run.foot_ok
 
 
+def push_limit(bench: ContactBench, kind: PushKind, direction: float, controller: str,
+               criterion: str, resolution: float) -> float:
+    """
+    Return the largest head push of ``kind`` in ``direction`` that one controller recovers from.
+
+    ``controller`` is one of ``bench.controllers`` or SUITE; bisected to ``resolution`` (N·s, N)
+    by :func:`largest_passing` up to UPPER.
+    """
+    def ok(size: float) -> bool:
+        push = Push(kind, size, bench.head, direction)
+        if controller == SUITE:
+            return suite_recovers(bench, push, criterion)
+        return recovers(bench, bench.controllers[controller], push, criterion)
+
+    return largest_passing(ok, resolution, UPPER[kind])
+
+
 def case_limits(bench: ContactBench, case: str, controller: str) -> dict[str, float]:
     """Largest recovered head push of one case by one controller (or SUITE), by each criterion."""
     kind, direction = CASES[case]
-
-    def ok(criterion: str) -> Callable[[float], bool]:
-        if controller == SUITE:
-            return lambda size: suite_recovers(bench, Push(kind, size, bench.head, direction),
-                                               criterion)
-        return lambda size: recovers(bench, bench.controllers[controller],
-                                     Push(kind, size, bench.head, direction), criterion)
-
     return {
-        criterion: largest_passing(ok(criterion), RESOLUTION[kind], UPPER[kind])
+        criterion: push_limit(bench, kind, direction, controller, criterion, RESOLUTION[kind])
         for criterion in CRITERIA
     }
 
