@@ -142,8 +142,8 @@ def _static_bound(robot: ContactRobot, direction: float) -> float | None:
 
     The check: the push is at most the feet's friction (Σ μ·f_z) and every foot meets the
     physical criterion.  IPOPT returned 'feasible' points of the 3-D model that fail it: 9325 N at
-    π/8, on normal forces summing to 7501 N, fifteen times the weight (the feet pressing against
-    each other, not flat on the ground: StaticProblem does not hold a foot's orientation).
+    π/8, on normal forces summing to 7501 N, fifteen times the weight (not traced; we suspect the
+    feet pressing against each other rather than standing flat).
     """
     bound = StaticProblem(robot).solve(direction, CRITERION, zero_torque=False)
     if not bound.feasible:
