@@ -28,7 +28,7 @@ import math
 from pathlib import Path
 from typing import Any, Protocol
 
-from balance_ros.core.errors import ConfigError, EquilibriumError
+from balance_ros.core.errors import ConfigError
 from balance_ros.core.model.contact_robot import ContactRobot
 from balance_ros.core.model.mirror import mirror_sources
 from balance_ros.core.model.push import PushKind
