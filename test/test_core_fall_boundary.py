@@ -17,6 +17,7 @@ from balance_ros.core.optimization.fall_boundary import (
 )
 from balance_ros.tools import report
 from factory import benchmark_script, CASES, REPO, robot
+import numpy as np
 import pytest
 
 KINDS = list(PushKind)
@@ -176,3 +177,26 @@ def test_recovery_refuses_sagittal_options_for_the_3d_boundary(
     assert 'not options of the 3-D fall boundary' in capsys.readouterr().err
     assert cli.main(['--model', '3d', '--directions', '0', '--workers', '0']) == 2
     assert 'at least one direction' in capsys.readouterr().err
+
+
+def test_a_static_bound_beyond_what_the_feet_bear_is_refused() -> None:
+    """
+    The solved 490 N bound at π/8 passes; more push than friction, or more load than weight, fails.
+
+    The feet's wrenches are the solver's for 490.2 N at π/8 (the left foot unloaded).
+    """
+    from balance_ros.core.optimization.reference_limit import StaticBound
+    model = robot('3d')
+    wrenches = np.array([[-0.002, 0.001, 0.0, 0.0, 0.0, -5.698],
+                         [-452.855, 187.579, 490.166, 5.469, -0.443, 21.305]])
+
+    def bound(size: float, loads: np.ndarray) -> StaticBound:
+        return StaticBound(size, math.pi / 8, 'physical', model.q_neutral, np.zeros(model.nu),
+                           loads, True, 1, 0.0)
+
+    assert fall_boundary.is_physical(model, bound(490.166, wrenches))
+    assert not fall_boundary.is_physical(model, bound(520.0, wrenches))
+    assert not fall_boundary.is_physical(model, bound(9325.4, 15.3 * wrenches))
+    tipped = wrenches.copy()
+    tipped[1, 4] = 0.2 * tipped[1, 2]  # centre of pressure 0.2 m along a 0.1 m half-length sole
+    assert not fall_boundary.is_physical(model, bound(490.166, tipped))

@@ -9,7 +9,7 @@ reference ``limit``:
 - constant pushes: the static bound, the largest constant head push that some posture holds at
   rest with every effort and joint within its limits and every foot within the physical criterion
   (:class:`StaticProblem`, any efforts), null where the solution fails a check against the feet's
-  friction (:func:`_static_bound`);
+  friction (:func:`is_physical`);
 - impulses: none (null).  No posture bounds an impulse, and a trajectory-optimisation bound of the
   3-D model is not computed.
 
@@ -36,7 +36,9 @@ from balance_ros.core.optimization.benchmark import UPPER
 from balance_ros.core.optimization.contact_benchmark import (
     ContactBench, CONTROLLERS, load_contact_bench, push_limit, SUITE,
 )
-from balance_ros.core.optimization.reference_limit import foot_margins, StaticProblem
+from balance_ros.core.optimization.reference_limit import (
+    foot_margins, StaticBound, StaticProblem,
+)
 import numpy as np
 
 CRITERION = 'physical'
@@ -137,25 +139,29 @@ def run_boundary_job(config_path: str, cop_margin: float | None | str, job: Boun
 
 
 def _static_bound(robot: ContactRobot, direction: float) -> float | None:
-    """
-    Return the static bound (N) in ``direction``, or None when it fails the friction check.
-
-    The check: the push is at most the feet's friction (Σ μ·f_z) and every foot meets the
-    physical criterion.  IPOPT returned 'feasible' points of the 3-D model that fail it: 9325 N at
-    π/8, on normal forces summing to 7501 N, fifteen times the weight (not traced; we suspect the
-    feet pressing against each other rather than standing flat).
-    """
+    """Return the static bound (N) in ``direction``, or None when it fails :func:`is_physical`."""
     bound = StaticProblem(robot).solve(direction, CRITERION, zero_torque=False)
     if not bound.feasible:
         return 0.0
-    friction = sum(contact.spec.friction * max(float(wrench[2]), 0.0)
-                   for contact, wrench in zip(robot.contacts, bound.wrenches))
+    return bound.size if is_physical(robot, bound) else None
+
+
+def is_physical(robot: ContactRobot, bound: StaticBound) -> bool:
+    """
+    Whether a static bound is one the feet can bear.
+
+    The push is at most the feet's friction (Σ μ·f_z), the normal forces are at most the weight,
+    and every foot meets the physical criterion.  IPOPT returned 'feasible' points of the 3-D
+    model that fail it: 9325 N at π/8, on normal forces summing to 7501 N, fifteen times the
+    weight (not traced; we suspect the feet pressing against each other rather than standing
+    flat).
+    """
+    normals = np.maximum(np.asarray(bound.wrenches, dtype=float)[:, 2], 0.0)
+    friction = float(sum(c.spec.friction * n for c, n in zip(robot.contacts, normals)))
     tolerance = FRICTION_TOLERANCE * robot.weight
-    if bound.size > friction + tolerance or friction > robot.weight * (
-            1.0 + FRICTION_TOLERANCE) * max(c.spec.friction for c in robot.contacts) or np.max(
-                foot_margins(robot, bound.wrenches)) > tolerance:
-        return None
-    return bound.size
+    return bool(bound.size <= friction + tolerance
+                and normals.sum() <= robot.weight + tolerance
+                and np.max(foot_margins(robot, bound.wrenches)) <= tolerance)
 
 
 def assemble_boundary(robot: ContactRobot, directions: Iterable[float],
