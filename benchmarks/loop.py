@@ -18,15 +18,19 @@ Prints (or with --json gives as one object):
   * ``realtime_1khz``: 60 s in real-time mode at 1 kHz (simulator against wall time, controller
     commanding every joint state at once): periods, late periods (no command by the next
     period boundary), latency p99;
-  * ``estimator``: the estimator's accuracy on the three shipped push bags, and
-    ``estimator_realistic`` the same under config/profiles/realistic.yaml (the estimator set for
-    its sensors, the gain tables made for its actuation delay, gain_tables/sagittal_delay1_*).
+  * ``estimator``: the estimator's accuracy on the model's shipped push bags (the sagittal
+    model's three, another model's demo bag) on its optimised tables, and ``estimator_realistic``
+    the same under config/profiles/realistic.yaml (the estimator set for its sensors; the
+    sagittal model on the tables made for its actuation delay, gain_tables/sagittal_delay1_*,
+    another model on its own tables, there being none made for the delay).
 
-    python benchmarks/loop.py [--json] [--quick]
+    python benchmarks/loop.py [--json] [--quick] [--model sagittal|lateral|3d] [--estimator-only]
+
+The loop runs replay the model's demo bag; --estimator-only skips them and the baseline.
 
 Targets: lockstep real-time factor >= 1 at 1 kHz, suite p99 <= 2 x the baseline p99 at 1 kHz,
 at most 0.1 % late periods in real time at 1 kHz; estimator: size error < 5 %, height error
-< 5 cm, detection within 20 ms.
+< 5 cm, direction error < 5 degrees, detection within 20 ms.
 """
 
 from __future__ import annotations
@@ -40,26 +44,26 @@ import sys
 import tempfile
 import time
 
+from balance_ros.core.errors import BalanceError
 from balance_ros.core.io.run_analysis import RunSummary
+from balance_ros.core.model.contact_robot import load_robot
 from balance_ros.core.model.push import PushKind
 from balance_ros.nodes.signals import STACK_SIGNAL
 from balance_ros.nodes.suite import DEFAULT_NODES
-from balance_ros.tools.demo import REPO, run_scenario
+from balance_ros.tools.demo import (
+    DEFAULT_MODEL, demo_bag, model_file, REPO, run_scenario, scenario_bags, shipped_tables,
+)
 
-BAGS = ('impulse_series', 'constant_series', 'mixed_sequence')
 TARGETS = {
     'real_time_factor_1khz': 1.0, 'suite_p99_over_baseline_p99_1khz': 2.0, 'late_period_fraction':
     0.001, 'constant_size_error_pct': 5.0, 'height_error_m': 0.05, 'impulse_error_pct': 5.0,
-    'detection_delay_ms': 20.0
+    'direction_error_deg': 5.0, 'detection_delay_ms': 20.0
 }
 RATES = {'100hz': 0.01, '1khz': 0.001}
 REALISTIC = REPO / 'config' / 'profiles' / 'realistic.yaml'
-DELAY_TABLES = {
-    kind: REPO / 'gain_tables' / f'sagittal_delay1_{kind.value}.json'
-    for kind in PushKind
-}
-"""The realistic profile's robot, and the tables optimised for its one period of actuation
-delay."""
+DELAY_TABLES = 'gain_tables/{model}_delay1_{kind}.json'
+"""The tables optimised for the realistic profile's one period of actuation delay, where a model
+has them (the sagittal model)."""
 HOSTING = {
     'single_threaded': {'executor': 'single'}, 'container': {'container': DEFAULT_NODES},
     'container_without_simulator':
@@ -87,6 +91,8 @@ def estimator_accuracy(summary: RunSummary) -> dict[str, float]:
         'constant_size_error_pct': 100 * _worst([e.size_error for e in constant]),
         'impulse_error_pct': 100 * _worst([e.size_error for e in impulses]),
         'height_error_m': _worst([e.height_error for e in summary.episodes]),
+        'direction_error_deg': math.degrees(_worst([e.direction_error
+                                                    for e in summary.episodes])),
         'detection_delay_ms': 1000 * _worst([e.detection_delay for e in summary.episodes]),
         'pushes': len(summary.episodes),
         'fell': summary.fell,
@@ -219,13 +225,44 @@ def _stop(echo: subprocess.Popen) -> None:
               '(its stacks are above)', file=sys.stderr)
 
 
-def run(quick: bool, workdir: Path) -> dict[str, object]:
-    """Every measurement; returns the result object."""
-    result: dict[str, object] = {'baseline': {}, 'estimator': {}, 'estimator_realistic': {}}
+def realistic_tables(model: str) -> tuple[dict[PushKind, Path], str]:
+    """Return the tables a model runs on under the realistic profile, and what they are."""
+    delay = {kind: REPO / DELAY_TABLES.format(model=model, kind=kind.value) for kind in PushKind}
+    if all(path.is_file() for path in delay.values()):
+        return delay, 'its actuation-delay tables'
+    return shipped_tables(load_robot(model_file(model))), 'its tables (none made for the delay)'
+
+
+def run(quick: bool, workdir: Path, model: str = DEFAULT_MODEL,
+        estimator_only: bool = False) -> dict[str, object]:
+    """Every measurement of a model (the loop runs replay its demo bag); returns the result."""
+    result: dict[str, object] = {'model': model, 'baseline': {}, 'estimator': {},
+                                 'estimator_realistic': {}}
+    if not estimator_only:
+        result |= loop_runs(workdir, model)
+    tables, result['realistic_tables'] = realistic_tables(model)
+    for bag in [demo_bag(model)] if quick else scenario_bags(model):
+        print(f'estimator run: {bag.name}', file=sys.stderr)
+        _, summary, problems = run_scenario(bag, workdir / bag.name, tail=3.0, timeout=900.0,
+                                            model=model)
+        result['estimator'][bag.name] = {**estimator_accuracy(summary), 'problems': problems}
+        print(f'estimator run under the realistic profile: {bag.name}', file=sys.stderr)
+        _, summary, problems = run_scenario(bag, workdir / f'{bag.name}_realistic', tail=3.0,
+                                            timeout=900.0, model=model, tables=tables,
+                                            profile=REALISTIC)
+        result['estimator_realistic'][bag.name] = {**estimator_accuracy(summary),
+                                                   'problems': problems}
+    result['targets'] = TARGETS
+    return result
+
+
+def loop_runs(workdir: Path, model: str) -> dict[str, object]:
+    """Measure the baseline round trips and the latency and real-time runs of a model's suite."""
+    result: dict[str, object] = {'baseline': {}}
     for name, period in RATES.items():
         print(f'baseline round trip: {name}', file=sys.stderr)
         result['baseline'][f'roundtrip_{name}'] = roundtrip(period, ROUNDTRIP_SECONDS)
-    latency_bag = REPO / 'bags' / 'mixed_sequence'
+    latency_bag = demo_bag(model)
     runs = [(f"{'suite' if scheduled else 'controller_only'}_{name}", period,
              {'scheduled': scheduled}) for name, period in RATES.items()
             for scheduled in (True, False)]
@@ -234,7 +271,8 @@ def run(quick: bool, workdir: Path) -> dict[str, object]:
         print(f'latency run: {label}', file=sys.stderr)
         cpu: dict[str, float] = {}
         _, summary, problems = run_scenario(latency_bag, workdir / label, tail=0.5, timeout=900.0,
-                                            common={'control_period': period}, cpu=cpu, **options)
+                                            common={'control_period': period}, cpu=cpu,
+                                            model=model, **options)
         figures = loop_figures(summary)
         baseline = result['baseline'][
             f"roundtrip_{'1khz' if period == RATES['1khz'] else '100hz'}"]['p99_ms']
@@ -249,24 +287,14 @@ def run(quick: bool, workdir: Path) -> dict[str, object]:
     _, summary, problems = run_scenario(latency_bag, workdir / 'realtime_1khz',
                                         tail=max(0.5, REALTIME_SECONDS - bag_seconds),
                                         timeout=900.0, common={'control_period':
-                                                               RATES['1khz']}, mode='realtime')
+                                                               RATES['1khz']}, mode='realtime',
+                                        model=model)
     loop = summary.loop
     result['realtime_1khz'] = {
         'periods': loop.get('periods', math.nan), 'late_periods':
         loop.get('late_periods', math.nan), 'latency_p99_ms': loop.get('latency_p99_ms', math.nan),
         'fell': summary.fell, 'problems': problems
     }
-    for bag in BAGS[-1:] if quick else BAGS:
-        print(f'estimator run: {bag}', file=sys.stderr)
-        _, summary, problems = run_scenario(REPO / 'bags' / bag, workdir / bag, tail=3.0,
-                                            timeout=900.0)
-        result['estimator'][bag] = {**estimator_accuracy(summary), 'problems': problems}
-        print(f'estimator run under the realistic profile: {bag}', file=sys.stderr)
-        _, summary, problems = run_scenario(REPO / 'bags' / bag, workdir / f'{bag}_realistic',
-                                            tail=3.0, timeout=900.0, tables=DELAY_TABLES,
-                                            profile=REALISTIC)
-        result['estimator_realistic'][bag] = {**estimator_accuracy(summary), 'problems': problems}
-    result['targets'] = TARGETS
     return result
 
 
@@ -279,6 +307,25 @@ def _bag_seconds(bag: Path) -> float:
 
 def print_table(result: dict[str, object]) -> None:
     """Readable tables of the result."""
+    print(f"model: {result['model']}")
+    if 'realtime_1khz' in result:
+        print_loop_tables(result)
+    print(f"\n{'estimator':<26}{'pushes':>7}{'const %':>9}{'impulse %':>10}{'height m':>10}"
+          f"{'dir deg':>9}{'delay ms':>9}  fell")
+    for section, suffix in (('estimator', ''), ('estimator_realistic', ' (R)')):
+        for bag, row in result[section].items():
+            print(
+                f"{bag + suffix:<26}{row['pushes']:7d}{row['constant_size_error_pct']:9.2f}"
+                f"{row['impulse_error_pct']:10.2f}{row['height_error_m']:10.4f}"
+                f"{row['direction_error_deg']:9.2f}{row['detection_delay_ms']:9.1f}  "
+                f"{row['fell']}")
+    print('(R): under config/profiles/realistic.yaml, the estimator set for its sensors, '
+          f"{result['realistic_tables']}")
+    print('\ntargets: ' + ', '.join(f'{k} {v}' for k, v in TARGETS.items()))
+
+
+def print_loop_tables(result: dict[str, object]) -> None:
+    """Print the baseline, latency and real-time tables."""
     print(f"\n{'round trip':<26}{'p50 ms':>9}{'p99 ms':>9}")
     for label, row in result['baseline'].items():
         print(f"{label:<26}{row['p50_ms']:9.2f}{row['p99_ms']:9.2f}")
@@ -300,19 +347,6 @@ def print_table(result: dict[str, object]) -> None:
         f"\nrealtime_1khz: {rt['periods']:.0f} periods, {rt['late_periods']:.0f} late, p99 "
         f"{rt['latency_p99_ms']:.2f} ms"
     )
-    print(f"\n{'estimator':<18}{'pushes':>7}{'const %':>9}{'impulse %':>10}{'height m':>10}"
-          f"{'delay ms':>9}  fell")
-    for section, suffix in (('estimator', ''), ('estimator_realistic', ' (R)')):
-        for bag, row in result[section].items():
-            print(
-                f"{bag + suffix:<18}{row['pushes']:7d}{row['constant_size_error_pct']:9.2f}"
-                f"{row['impulse_error_pct']:10.2f}{row['height_error_m']:10.4f}"
-                f"{row['detection_delay_ms']:9.1f}  {row['fell']}")
-    print(
-        '(R): under config/profiles/realistic.yaml, the estimator set for its sensors, the delay1 '
-        'tables'
-    )
-    print('\ntargets: ' + ', '.join(f'{k} {v}' for k, v in TARGETS.items()))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -321,7 +355,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--json', action='store_true',
                         help='print one JSON object instead of tables')
     parser.add_argument('--quick', action='store_true',
-                        help='estimator accuracy on the mixed bag only')
+                        help="estimator accuracy on the model's demo bag only")
+    parser.add_argument('--model', default=DEFAULT_MODEL,
+                        help='model: config/models/<model>.yaml (default %(default)s; also '
+                        'lateral, 3d)')
+    parser.add_argument('--estimator-only', action='store_true',
+                        help='only the estimator runs (no baseline, latency or real-time runs)')
     parser.add_argument('--echo', action='store_true',
                         help=argparse.SUPPRESS)  # the baseline's echo process
     args = parser.parse_args(argv)
@@ -329,7 +368,11 @@ def main(argv: list[str] | None = None) -> int:
         echo()
         return 0
     with tempfile.TemporaryDirectory(prefix='balance_loop_') as workdir:
-        result = run(args.quick, Path(workdir))
+        try:
+            result = run(args.quick, Path(workdir), args.model, args.estimator_only)
+        except BalanceError as exc:
+            print(f'loop: {exc}', file=sys.stderr)
+            return 2
     if args.json:
         print(json.dumps(result, default=float))
     else:

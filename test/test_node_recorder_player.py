@@ -16,12 +16,13 @@ import time
 
 from balance_ros.core.io.bag_io import BagReader, BagWriter
 from balance_ros.core.io.interfaces import (
-    CLOCK, EFFORT_COMMANDS, foot_wrench_topic, GAINS, JOINT_STATES, PUSH_REQUEST, SUITE_TOPICS,
-    suite_topics,
+    CLOCK, DIAGNOSTICS, EFFORT_COMMANDS, foot_wrench_topic, GAINS, JOINT_STATES, PUSH_REQUEST,
+    SUITE_TOPICS, suite_topics,
 )
 from balance_ros.core.io.recording import load_push_schedule, NS, ns_to_stamp, stamp_to_ns, to_ns
-from balance_ros.nodes.common import RELIABLE
+from balance_ros.nodes.common import MATCHED_PUBLISHERS, MATCHED_SUBSCRIBERS, RELIABLE
 from balance_ros.nodes.recorder import Recorder
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 import pytest
 import rclpy
@@ -187,6 +188,36 @@ def test_recorder_loses_no_message_and_finalizes_on_sigterm(peer: Peer,
                                Float64MultiArray).data.tolist() == [999.0, 1998.0]
     info = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
     assert info['custom_data']['log_time'] == 'sim time (/clock)'
+
+
+def test_recorder_summary_counts_its_matched_endpoints(
+        peer: Peer, launch: Callable[..., subprocess.Popen], tmp_path: Path) -> None:
+    """
+    The 1 Hz /diagnostics summary counts the writers each reader has matched, per topic.
+
+    And the readers each of its writers has matched.
+    """
+    recorder = launch('recorder', output=str(tmp_path / 'run_bag'))
+    node = peer.node
+    node.create_publisher(JointState, JOINT_STATES, RELIABLE)
+    node.create_publisher(JointState, JOINT_STATES, RELIABLE)
+    summaries: list[dict[str, str]] = []
+    node.create_subscription(
+        DiagnosticArray, DIAGNOSTICS, lambda m: summaries.extend(
+            {v.key: v.value for v in s.values} for s in m.status if s.name == 'recorder'),
+        RELIABLE)
+
+    def matched() -> bool:
+        # our reader and the recorder's own (it records /diagnostics)
+        return any(s.get(MATCHED_PUBLISHERS + JOINT_STATES) == '2'
+                   and s.get(MATCHED_SUBSCRIBERS + DIAGNOSTICS) == '2' for s in summaries)
+
+    peer.wait_until(matched, 30.0, "the recorder's summary of its matched endpoints", recorder)
+    newest = summaries[-1]
+    assert newest['event'] == 'summary'
+    assert newest[MATCHED_PUBLISHERS + GAINS] == '0'  # nobody writes it
+    assert {key for key in newest if key.startswith(MATCHED_PUBLISHERS)} >= {
+        MATCHED_PUBLISHERS + topic for topic in SUITE_TOPICS}
 
 
 KILL_RATE_HZ = 100.0

@@ -24,8 +24,9 @@ from balance_ros.core.io.recording import (
 from balance_ros.core.model.contact_robot import ContactRobot, load_robot
 from balance_ros.core.model.push import PushKind
 from balance_ros.core.parameters import foot_topics, table_path
+from balance_ros.nodes.common import MATCHED_PUBLISHERS, MATCHED_SUBSCRIBERS
 from balance_ros.nodes.suite import DEFAULT_NODES
-from balance_ros.tools.demo import model_file, REPO, run_scenario
+from balance_ros.tools.demo import model_file, REPO, run_scenario, unmatched
 import numpy as np
 import pytest
 from rosbags.rosbag2 import Reader
@@ -266,3 +267,34 @@ def test_suite_matches_the_core_chain_under_the_realistic_profile(tmp_path: Path
     common = min(len(offline.time), len(ideal.time))
     assert np.max(np.abs(offline.positions[:common] -
                          ideal.positions[:common])) > 1e-4  # the profile matters
+
+
+ESTIMATE, STATES = interfaces.PUSH_ESTIMATE, interfaces.JOINT_STATES
+MATCHED = {
+    'push_estimator': {MATCHED_SUBSCRIBERS + ESTIMATE: 2, MATCHED_PUBLISHERS + STATES: 0},
+    'gain_scheduler': {MATCHED_PUBLISHERS + ESTIMATE: 1},
+    'recorder': {MATCHED_PUBLISHERS + ESTIMATE: 1, MATCHED_PUBLISHERS + STATES: 0},
+}
+"""The estimate written to its two readers, both matched; no joint states written yet."""
+
+
+@pytest.mark.parametrize(('name', 'key', 'count', 'problem'), [
+    (None, None, None, None),
+    ('push_estimator', MATCHED_SUBSCRIBERS + ESTIMATE, 1, 'push_estimator writes'),
+    ('recorder', MATCHED_PUBLISHERS + ESTIMATE, 0, 'recorder reads'),
+    ('recorder', None, None, 'no /diagnostics summary from recorder'),
+])
+def test_the_simulator_waits_for_both_sides_of_each_match(name: str | None, key: str | None,
+                                                          count: int | None,
+                                                          problem: str | None) -> None:
+    """A writer short of its readers, a reader of no writer, or a silent node holds the start."""
+    summaries = {node: dict(values) for node, values in MATCHED.items()}
+    if key is not None:
+        summaries[name][key] = count
+    elif name is not None:
+        del summaries[name]
+    problems = unmatched({ESTIMATE: 2, STATES: 3}, summaries, list(MATCHED))
+    if problem is None:
+        assert problems == []
+    else:
+        assert len(problems) == 1 and problems[0].startswith(problem), problems

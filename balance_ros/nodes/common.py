@@ -273,12 +273,37 @@ def load_model(settings: RobotSettings) -> ContactRobot:
     return robot
 
 
+MATCHED_SUBSCRIBERS = 'subscribers '
+"""Key prefix of a summary value: the readers matched to this node's writer of the topic."""
+MATCHED_PUBLISHERS = 'publishers '
+"""Key prefix of a summary value: the writers matched to this node's reader of the topic."""
+
+
+def matched_endpoints(node: Node) -> dict[str, int]:
+    """
+    Return, per topic of the node, how many endpoints DDS has matched to it.
+
+    Keys MATCHED_SUBSCRIBERS + topic for each publisher (its writer's matched readers) and
+    MATCHED_PUBLISHERS + topic for each subscription (its reader's matched writers): the node's
+    own side of each match, which the graph (``ros2 topic info``) does not show.
+    """
+    counts: dict[str, int] = {}
+    for publisher in node.publishers:
+        key = MATCHED_SUBSCRIBERS + publisher.topic_name
+        counts[key] = counts.get(key, 0) + publisher.get_subscription_count()
+    for subscription in node.subscriptions:
+        key = MATCHED_PUBLISHERS + subscription.topic_name
+        counts[key] = counts.get(key, 0) + subscription.get_publisher_count()
+    return counts
+
+
 class Diagnostics:
     """
     Publishes a node's health on /diagnostics.
 
     Each problem once when it starts and once when it clears (an episode), plus a 1 Hz (wall-clock)
-    summary of what is active.
+    summary of what is active, whose values also count the node's matched endpoints
+    (:func:`matched_endpoints`).
 
     Every status carries a KeyValue ``event``: ``start``, ``end`` or ``summary``.
     """
@@ -321,10 +346,11 @@ class Diagnostics:
         return key in self._active
 
     def _summary(self) -> None:
+        values = {'event': 'summary', **matched_endpoints(self._node)}
         if not self._active:
-            self._publish([(OK, 'ok', {'event': 'summary'})])
+            self._publish([(OK, 'ok', values)])
         else:
-            self._publish([(lvl, f'{key}: {msg}', {'event': 'summary'})
+            self._publish([(lvl, f'{key}: {msg}', values)
                            for key, (lvl, msg) in self._active.items()])
 
     def _publish(self, statuses: Iterable[tuple[int, str, dict[str, Any]]]) -> None:

@@ -29,15 +29,18 @@ from balance_ros.core.dynamics.profile import load_profile
 from balance_ros.core.errors import BalanceError, ConfigError
 from balance_ros.core.estimation.observer import EstimatorSettings, sensor_settings
 from balance_ros.core.io import interfaces
-from balance_ros.core.io.recording import scenario_header
+from balance_ros.core.io.recording import load_scenarios, scenario_header
 from balance_ros.core.io.run_analysis import read_run, RunRecord, RunSummary, summarize
 from balance_ros.core.model.contact_robot import ContactRobot, load_robot
 from balance_ros.core.model.push import PushKind
 from balance_ros.core.parameters import node_settings, table_path
-from balance_ros.nodes.common import EXECUTOR_VARIABLE
+from balance_ros.nodes.common import (
+    EXECUTOR_VARIABLE, MATCHED_PUBLISHERS, MATCHED_SUBSCRIBERS, RELIABLE,
+)
 from balance_ros.nodes.signals import STACK_SIGNAL
 from balance_ros.tools.domain import isolate
 from balance_ros.tools.make_bags import SCENARIO_FILES
+from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
 import yaml
 
@@ -63,6 +66,16 @@ def demo_bag(model: str) -> Path:
             return REPO / 'bags' / demo
     raise ConfigError(
         f'no scenario file {SCENARIO_FILES} of model {model!r} names a demo scenario')
+
+
+def scenario_bags(model: str) -> list[Path]:
+    """Return the bags of every scenario of a model's scenario files, in file order."""
+    bags = [REPO / 'bags' / scenario.name for path in sorted(REPO.glob(SCENARIO_FILES))
+            if scenario_header(path)[0] == model_file(model).resolve()
+            for scenario in load_scenarios(path)]
+    if not bags:
+        raise ConfigError(f'no scenario file {SCENARIO_FILES} is of model {model!r}')
+    return bags
 
 
 def lqr_tables(robot: ContactRobot, directory: Path) -> dict[PushKind, Path]:
@@ -179,20 +192,71 @@ class Suite:
         return codes
 
 
-def wait_for_subscribers(expected: dict[str, int], timeout: float, suite: Suite) -> None:
-    """Block until each topic has the expected number of subscribers (DDS discovery done)."""
+def unmatched(expected: dict[str, int], summaries: dict[str, dict[str, int]],
+              nodes: Collection[str]) -> list[str]:
+    """
+    Return what keeps the nodes' endpoints from being matched on both sides (none: ready).
+
+    ``summaries`` holds the newest matched-endpoint counts of each node's /diagnostics summary
+    (:func:`nodes.common.matched_endpoints`); each of ``nodes`` must have sent one. Of each topic
+    of ``expected`` (its subscribers) that a node writes, each writer must have matched that many
+    readers and each reader as many writers as there are nodes writing it.
+    """
+    problems = [f'no /diagnostics summary from {name} yet' for name in nodes
+                if name not in summaries]
+    writers = {topic: sum(MATCHED_SUBSCRIBERS + topic in values for values in summaries.values())
+               for topic in expected}
+    for name, values in sorted(summaries.items()):
+        for topic, count in expected.items():
+            if not writers[topic]:
+                continue  # its writer (the simulator, the player) starts later
+            readers = values.get(MATCHED_SUBSCRIBERS + topic)
+            if readers is not None and readers < count:
+                problems.append(f'{name} writes {topic} to {readers} of {count} readers')
+            matched = values.get(MATCHED_PUBLISHERS + topic)
+            if matched is not None and matched < writers[topic]:
+                problems.append(f'{name} reads {topic} from {matched} of {writers[topic]} writers')
+    return problems
+
+
+def wait_until_matched(expected: dict[str, int], nodes: Collection[str], timeout: float,
+                       suite: Suite) -> None:
+    """
+    Block until the nodes are discovered and matched, before the simulator starts.
+
+    Each topic of ``expected`` must have that many subscribers in the graph, and each of ``nodes``
+    must report on /diagnostics that its endpoints are matched (:func:`unmatched`). The graph is
+    only this probe's view: DDS matches each writer and reader pair in their own two processes,
+    and a volatile reader matched after its writer began publishing misses what came before (the
+    recorder lost the first 6 and 21 desired states of two CI runs so).
+    """
     import rclpy
 
     rclpy.init()
     node = rclpy.create_node('balance_demo_probe')
+    summaries: dict[str, dict[str, int]] = {}
+
+    def on_diagnostics(message: DiagnosticArray) -> None:
+        for status in message.status:
+            values = {value.key: value.value for value in status.values}
+            if values.get('event') == 'summary' and status.name in nodes:
+                summaries[status.name] = {
+                    key: int(value) for key, value in values.items()
+                    if key.startswith((MATCHED_SUBSCRIBERS, MATCHED_PUBLISHERS))}
+
+    node.create_subscription(DiagnosticArray, interfaces.DIAGNOSTICS, on_diagnostics, RELIABLE)
     try:
         deadline = time.monotonic() + timeout
+        problems = ['not checked']
         while time.monotonic() < deadline and not suite.failed():
-            if all(node.count_subscribers(t) >= n for t, n in expected.items()):
+            counts = {t: node.count_subscribers(t) for t in expected}
+            problems = [f'{topic} has {counts[topic]} of {n} subscribers'
+                        for topic, n in expected.items() if counts[topic] < n]
+            problems += unmatched(expected, summaries, nodes)
+            if not problems:
                 return
             rclpy.spin_once(node, timeout_sec=0.1)
-        counts = {t: node.count_subscribers(t) for t in expected}
-        raise BalanceError(f'nodes did not come up within {timeout:.0f} s (subscribers: {counts}, '
+        raise BalanceError(f'nodes did not come up within {timeout:.0f} s ({"; ".join(problems)}; '
                            f'failed: {suite.failed()})')
     finally:
         node.destroy_node()
@@ -275,8 +339,9 @@ def run_scenario(
                         for name, extra in overrides.items() if name in container})
         for name, extra in overrides.items():
             if name not in container:
-                if name == 'simulator':  # last, once the others listen
-                    wait_for_subscribers(expected, 60.0, suite)
+                if name == 'simulator':  # last, once the others listen and are matched
+                    wait_until_matched(expected, [n for n in overrides if n != name], 60.0,
+                                       suite)
                 suite.start(name, **extra)
         # the simulator and the recorder must both hear the first request
         player = suite.start('push_player', bag=str(bag), tail=float(tail), exit_when_done=True,
