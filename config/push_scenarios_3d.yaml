@@ -14,7 +14,8 @@ scenarios:
       at the torso (1.0 m) and the head, forward, to the left, backward-right, backward and
       forward-left, each followed by 0.6-1 s before the next, then 2.5 s to recover. Sizes stay
       well within what the upright LQR recovers in every direction (README, the 3-D model: 5.75 N s
-      and 12.5 N sideways at the least), as no optimised 3-D tables exist yet.
+      and 12 N sideways at the least), so that the bag runs on the upright LQR as well as on the
+      optimised tables.
     pushes:
       - {kind: impulse, size: 3.0, height: head, direction: forward, start: 0.5}
       - {kind: constant, size: 8.0, height: 1.0, direction: left, start: 1.3, duration: 1.0}

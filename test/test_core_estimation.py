@@ -438,6 +438,14 @@ def test_joint_state_arrays_match_by_name() -> None:
     assert finite_vector('x', [[1, 2]], 2).tolist() == [1.0, 2.0]
 
 
+@pytest.mark.parametrize(('impulsive', 'size', 'force'), [(True, 3.0, 30.0), (False, 8.0, 8.0)])
+def test_an_episode_force_is_an_impulse_over_its_duration(impulsive: bool, size: float,
+                                                          force: float) -> None:
+    """An impulse's mean force is its N·s over its 0.1 s; a constant push's is its size."""
+    episode = PushEpisode(1.0, 1.1, impulsive, size, 1.0, size, 1.0, 0.0, 0.0, 0.0)
+    assert episode.force == pytest.approx(force)
+
+
 def test_stamp_pairer() -> None:
     """
     Pairs by equal stamps in either arrival order.

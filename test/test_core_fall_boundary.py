@@ -200,3 +200,39 @@ def test_a_static_bound_beyond_what_the_feet_bear_is_refused() -> None:
     tipped = wrenches.copy()
     tipped[1, 4] = 0.2 * tipped[1, 2]  # centre of pressure 0.2 m along a 0.1 m half-length sole
     assert not fall_boundary.is_physical(model, bound(490.166, tipped))
+
+
+def test_a_foot_upside_down_on_its_anchor_is_welded_but_not_aligned() -> None:
+    """
+    Turned half a turn about the line through the feet, the robot keeps both feet on their anchors.
+
+    The weld error (the rotation error's skew part) is zero there; the static problem's alignment
+    rows are −1, which its bounds (≥ 0) refuse, and 1 standing.
+    """
+    import casadi as ca
+    from balance_ros.core.dynamics.contact import ContactDynamics
+    from balance_ros.core.optimization.contact_rollout import (
+        ContactRolloutFactory, ContactRolloutSettings,
+    )
+    from balance_ros.core.optimization.reference_limit import StaticProblem
+    import pinocchio as pin
+    model = robot('3d')
+    factory = ContactRolloutFactory(model, ContactRolloutSettings())
+    standing = ContactDynamics(model).standing_state()
+    anchors = np.array([anchor.translation for _, anchor in standing.anchors])
+    assert np.allclose(anchors[:, [0, 2]], 0.0)  # on the y axis: a half turn about it keeps them
+    pin_model = model.pin_model
+    flipped = np.array(standing.q, dtype=float)
+    flipped[pin_model.idx_qs[pin_model.getJointId('base_pitch')]] += math.pi
+    data = pin_model.createData()
+    pin.framesForwardKinematics(pin_model, data, flipped)
+    offset = data.oMf[pin_model.getFrameId(model.contacts[0].name)].translation - anchors[0]
+    for axis, name in ((0, 'base_x'), (1, 'base_y'), (2, 'base_z')):  # back onto the anchors
+        flipped[pin_model.idx_qs[pin_model.getJointId(name)]] -= offset[axis]
+    q, v = ca.SX.sym('q', model.nq), ca.SX.sym('v', model.nv)
+    _, wanted, _ = factory.welds(q, v)
+    weld_error = ca.Function('weld_error', [q, v], [wanted])
+    assert np.allclose(np.array(weld_error(flipped, np.zeros(model.nv))), 0.0, atol=1e-9)
+    alignment = StaticProblem(model, factory).alignment
+    assert np.array(alignment(flipped)).ravel() == pytest.approx([-1.0, -1.0])
+    assert np.array(alignment(standing.q)).ravel() == pytest.approx([1.0, 1.0])

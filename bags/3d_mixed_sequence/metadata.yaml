@@ -6,8 +6,9 @@ rosbag2_bagfile_information:
       and constant pushes at the torso (1.0 m) and the head, forward, to the left,
       backward-right, backward and forward-left, each followed by 0.6-1 s before the
       next, then 2.5 s to recover. Sizes stay well within what the upright LQR recovers
-      in every direction (README, the 3-D model: 5.75 N s and 12.5 N sideways at the
-      least), as no optimised 3-D tables exist yet.'
+      in every direction (README, the 3-D model: 5.75 N s and 12 N sideways at the
+      least), so that the bag runs on the upright LQR as well as on the optimised
+      tables.'
     duration: '8.1'
     generator: balance-make-bags from push_scenarios_3d.yaml
     pushes: '[{kind: impulse, size: 3.0, height: 1.310698, direction: 0.0, start:

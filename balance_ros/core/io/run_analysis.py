@@ -155,6 +155,12 @@ class PushEpisode:
         return abs(self.estimated_height - self.true_height)
 
     @property
+    def force(self) -> float:
+        """Mean true push force over the episode (N; an impulse's size over its duration)."""
+        return self.true_size / max(self.end - self.start, 1e-9) if self.impulsive else (
+            self.true_size)
+
+    @property
     def direction_error(self) -> float:
         """Absolute direction error (rad, at most π)."""
         return abs(direction_difference(self.estimated_direction, self.true_direction))

@@ -122,6 +122,22 @@ class ContactRolloutFactory:
         return (rotation @ ca.DM(np.array(placement.rotation)),
                 translation + rotation @ ca.DM(np.array(placement.translation)))
 
+    def foot_alignment(self, q: ca.SX) -> ca.SX:
+        """
+        Return each foot's cosine of the angle to its anchor's orientation (n_feet,; in order).
+
+        The weld error of :meth:`welds` takes the rotation error's skew part, which also vanishes
+        at a half turn: a foot upside down on its anchor is "welded" as well as one standing on
+        it. A problem whose postures are free (not integrated from rest) keeps these ≥ 0.
+        """
+        world = self._sym.world_transforms(q)
+        cosines = []
+        for contact in self.robot.contacts:
+            rotation, _ = self._foot(world, contact.name)
+            anchor_rotation, _ = self._anchors[contact.name]
+            cosines.append(0.5 * (ca.trace(ca.DM(anchor_rotation.T) @ rotation) - 1.0))
+        return ca.vertcat(*cosines)
+
     def welds(self, q: ca.SX, v: ca.SX) -> tuple[ca.SX, ca.SX, dict[str, tuple[int, np.ndarray]]]:
         """
         Every foot's weld rows stacked.

@@ -151,10 +151,10 @@ def is_physical(robot: ContactRobot, bound: StaticBound) -> bool:
     Whether a static bound is one the feet can bear.
 
     The push is at most the feet's friction (Σ μ·f_z), the normal forces are at most the weight,
-    and every foot meets the physical criterion.  IPOPT returned 'feasible' points of the 3-D
-    model that fail it: 9325 N at π/8, on normal forces summing to 7501 N, fifteen times the
-    weight (not traced; we suspect the feet pressing against each other rather than standing
-    flat).
+    and every foot meets the physical criterion.  Before :class:`StaticProblem` kept each foot
+    within 90° of its anchor's orientation (the weld error allows a foot upside down on its
+    anchor), IPOPT returned a 'feasible' point of the 3-D model that failed it: 9325 N at π/8,
+    on normal forces summing to 7501 N, fifteen times the weight; with it, 490.2 N that passes.
     """
     normals = np.maximum(np.asarray(bound.wrenches, dtype=float)[:, 2], 0.0)
     friction = float(sum(c.spec.friction * n for c, n in zip(robot.contacts, normals)))

@@ -585,7 +585,8 @@ class StaticProblem:
     max s over (q, u/u_max, λ/weight, s).
 
     The welded residuals at v = a = 0 under the head push s·d (which also puts every foot on its
-    anchor), joint and effort limits, and for 'physical' the foot conditions. One solver for every
+    anchor), every foot within 90° of its anchor's orientation (the residuals allow a half turn),
+    joint and effort limits, and for 'physical' the foot conditions. One solver for every
     direction and criterion.
     """
 
@@ -605,7 +606,10 @@ class StaticProblem:
                                         ca.DM(robot.effort_limit) * s_u, size * direction)
         foot = self.welded.foot_rows(weight * lam)
         self._n_eq, self._n_foot = residual.shape[0], foot.shape[0]
-        g = ca.vertcat(residual / ca.DM(self.welded.residual_scale), foot)
+        # every foot the right way up on its anchor (the weld error alone allows a half turn)
+        self.alignment = ca.Function('foot_alignment', [q], [factory.foot_alignment(q)])
+        g = ca.vertcat(residual / ca.DM(self.welded.residual_scale), self.alignment(q), foot)
+        self._n_aligned = len(robot.contacts)
         self.solver = ca.nlpsol(
             'static_bound', 'ipopt',
             {'x': ca.vertcat(q, s_u, lam, size), 'p': direction, 'f': -size, 'g': g}, {
@@ -655,8 +659,10 @@ class StaticProblem:
             lbx[robot.nq: robot.nq + robot.nu] = ubx[robot.nq: robot.nq + robot.nu] = (
                 self.statics.upright.efforts / robot.effort_limit)
         low = 0.0 if criterion == 'physical' else -np.inf
-        lbg = np.concatenate([np.zeros(self._n_eq), np.full(self._n_foot, low)])
-        ubg = np.concatenate([np.zeros(self._n_eq), np.full(self._n_foot, np.inf)])
+        lbg = np.concatenate([np.zeros(self._n_eq), np.zeros(self._n_aligned),
+                              np.full(self._n_foot, low)])
+        ubg = np.concatenate([np.zeros(self._n_eq), np.full(self._n_aligned + self._n_foot,
+                                                            np.inf)])
         d = direction_vector(direction)
         began = time.perf_counter()
         best: np.ndarray | None = None
