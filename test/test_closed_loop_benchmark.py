@@ -207,6 +207,40 @@ def test_recovery_formats_the_closed_loop_table_side_by_side() -> None:
     assert row[2:5] == ['10.0', '/', '9.0'] and row[-3:] == ['9.7', '/', '8.7']
 
 
+def test_loop_benchmark_runs_on_each_models_tables(capsys: pytest.CaptureFixture) -> None:
+    """
+    The loop benchmark's realistic runs take a model's delay tables where it has them.
+
+    Else its own; an unknown model is refused naming its file.
+    """
+    cli = benchmark_script('loop')
+    delay, label = cli.realistic_tables('sagittal')
+    assert label == 'its actuation-delay tables'
+    assert {path.name for path in delay.values()} == {
+        f'sagittal_delay1_{kind.value}.json' for kind in PushKind}
+    shipped, label = cli.realistic_tables('3d')
+    assert 'none made for the delay' in label
+    assert {path.name for path in shipped.values()} == {
+        f'3d_{kind.value}.json' for kind in PushKind}
+    assert cli.main(['--model', 'nope', '--estimator-only']) == 2
+    assert 'nope.yaml' in capsys.readouterr().err
+
+
+def test_loop_benchmark_prints_an_estimator_only_result(capsys: pytest.CaptureFixture) -> None:
+    """Without the loop runs only the estimator table prints, direction errors split at 20 N."""
+    cli = benchmark_script('loop')
+    row = {'constant_size_error_pct': 1.5, 'impulse_error_pct': 2.5, 'height_error_m': 0.08,
+           'direction_error_deg': 18.5, 'direction_error_deg_small': 1.0,
+           'detection_delay_ms': 41.0, 'pushes': 5, 'fell': False}
+    cli.print_table({'model': '3d', 'estimator': {'3d_mixed_sequence': row},
+                     'estimator_realistic': {}, 'realistic_tables': 'its tables'})
+    out = capsys.readouterr().out
+    assert 'round trip' not in out and out.startswith('model: 3d')
+    line = next(line for line in out.splitlines() if line.startswith('3d_mixed_sequence'))
+    assert line.split() == ['3d_mixed_sequence', '5', '1.50', '2.50', '0.0800', '18.50', '1.00',
+                            '41.0', 'False']
+
+
 def test_report_mass_sweep_options_are_checked(tmp_path: Path,
                                                capsys: pytest.CaptureFixture) -> None:
     """
