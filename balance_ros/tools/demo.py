@@ -225,10 +225,12 @@ def wait_until_matched(expected: dict[str, int], nodes: Collection[str], timeout
     Block until the nodes are discovered and matched, before the simulator starts.
 
     Each topic of ``expected`` must have that many subscribers in the graph, and each of ``nodes``
-    must report on /diagnostics that its endpoints are matched (:func:`unmatched`). The graph is
-    only this probe's view: DDS matches each writer and reader pair in their own two processes,
-    and a volatile reader matched after its writer began publishing misses what came before (the
-    recorder lost the first 6 and 21 desired states of two CI runs so).
+    must report on /diagnostics that its endpoints are matched (:func:`unmatched`). Subscriber
+    counts alone let the run begin before a publisher exists: the recorder and the controller
+    subscribe the desired state long before the gain scheduler (loading its tables) creates its
+    writer, and the recorder, reading volatile, lacked the first 6 and 21 desired states of two CI
+    runs. And the graph is only this probe's view; DDS matches each writer and reader pair in
+    their own two processes.
     """
     import rclpy
 
