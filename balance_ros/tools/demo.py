@@ -229,8 +229,8 @@ def wait_until_matched(expected: dict[str, int], nodes: Collection[str], timeout
     counts alone let the run begin before a publisher exists: the recorder and the controller
     subscribe the desired state long before the gain scheduler (loading its tables) creates its
     writer (the likely cause of the recorder, reading volatile, lacking the first 6 and 21 desired
-    states of two CI runs). And the graph is only this probe's view; DDS matches each writer and reader pair in
-    their own two processes.
+    states of two CI runs). And the graph is only this probe's view; DDS matches each writer and
+    reader pair in their own two processes.
     """
     import rclpy
 
