@@ -8,7 +8,7 @@
   ros__parameters:
     use_sim_time: true  # every node follows the simulator's /clock
     model: config/models/3d.yaml  # model file (URDF, feet, controlled joints, push chain), absolute or relative to the package share directory (default config/models/sagittal.yaml)
-    joints: [left_ankle_roll, left_ankle_pitch, left_ankle_yaw, left_knee, left_hip_roll, left_hip_pitch, waist, right_hip_pitch, right_hip_roll, right_knee, right_ankle_yaw, right_ankle_pitch, right_ankle_roll]  # controlled joints, in command order (each joint of the model once) (default [ankle, hip])
+    joints: [left_ankle_roll, left_ankle_pitch, left_ankle_yaw, left_knee, left_hip_roll, left_hip_pitch, waist, right_hip_pitch, right_hip_roll, right_knee, right_ankle_yaw, right_ankle_pitch, right_ankle_roll]  # controlled joints, in command order (each joint of the model once; empty: the model file's order) (default [])
     foot_wrench_topics: [/left_foot/wrench, /right_foot/wrench]  # one geometry_msgs/WrenchStamped topic per foot, in the model file's contact order; empty: /<contact name>/wrench (default [])
     control_period: 0.001  # control period T (s) (default 0.01)
 

@@ -8,7 +8,7 @@
   ros__parameters:
     use_sim_time: true  # every node follows the simulator's /clock
     model: config/models/sagittal.yaml  # model file (URDF, feet, controlled joints, push chain), absolute or relative to the package share directory
-    joints: [ankle, hip]  # controlled joints, in command order (each joint of the model once)
+    joints: [ankle, hip]  # controlled joints, in command order (each joint of the model once; empty: the model file's order) (default [])
     foot_wrench_topics: [/foot/wrench]  # one geometry_msgs/WrenchStamped topic per foot, in the model file's contact order; empty: /<contact name>/wrench (default [])
     control_period: 0.01  # control period T (s)
 

@@ -183,7 +183,8 @@ def test_command_order(sagittal: ContactRobot, tables: dict) -> None:
     assert efforts.tolist() == [
         schedule.efforts[sagittal.joint_names.index(j)] for j in ('hip', 'ankle')
     ]
-    same = _scheduler(sagittal, tables)
+    same = _scheduler(sagittal, tables)  # joints empty: the model file's order
+    assert same.joints == sagittal.joint_names
     np.testing.assert_array_equal(same.in_command_order(schedule)[0], schedule.gains)
 
 
@@ -212,7 +213,7 @@ def test_stamps(sagittal: ContactRobot, tables: dict) -> None:
 
 
 @pytest.mark.parametrize('field, value', [('impulse_hold', -1.0), ('impulse_hold', math.inf),
-                                          ('rest_height', math.nan), ('joints', ()),
+                                          ('rest_height', math.nan),
                                           ('joints', ('hip', 'hip'))])
 def test_settings_validation_names_the_parameter(field: str, value: object) -> None:
     """Bad settings raise ConfigError naming the parameter."""

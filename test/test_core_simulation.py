@@ -92,7 +92,7 @@ def run_to(sim: Simulation, seconds: float) -> list[Sample]:
     ({'physics_dt': 0.003}, 'control_period'),
     ({'physics_dt': 0.02}, 'control_period'),
     ({'lockstep_timeout': 0.0}, 'lockstep_timeout'),
-    ({'initial_positions': (0.1,)}, 'initial_positions'),
+    ({'joints': ('ankle', 'hip'), 'initial_positions': (0.1,)}, 'initial_positions'),
     ({'initial_positions': (0.1, math.nan)}, 'initial_positions'),
     ({'duration': -1.0}, 'duration'),
     ({'duration': math.inf}, 'duration'),
@@ -118,6 +118,18 @@ def test_engine_requires_the_models_joints(sagittal: ContactRobot, joints: tuple
     """The `joints` parameter must name each model joint once (checked against the model)."""
     with pytest.raises(ConfigError, match="parameter 'joints'"):
         engine(sagittal, joints=joints)
+
+
+@pytest.mark.parametrize('name', ['sagittal', 'lateral', '3d'])
+def test_empty_joints_are_the_model_files_order(name: str) -> None:
+    """By default (`joints` empty) the command order is the model file's; a reversal is kept."""
+    model = robot(name)
+    assert SimulatorSettings().joints == ()
+    assert engine(model, joints=()).order.names == model.joint_names
+    reverse = tuple(reversed(model.joint_names))
+    assert engine(model, joints=reverse).order.names == reverse
+    with pytest.raises(ConfigError, match="parameter 'initial_positions'.*one per joint"):
+        engine(model, joints=(), initial_positions=(0.0,) * (model.nu + 1))
 
 
 def test_initial_positions_inside_limits(sagittal: ContactRobot) -> None:

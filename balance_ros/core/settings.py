@@ -19,6 +19,7 @@ from typing import Any
 
 from balance_ros.core.errors import ConfigError
 from balance_ros.core.io.interfaces import foot_wrench_topic
+from balance_ros.core.model.joints import JointOrder
 
 
 def require(condition: bool, name: str, value: Any, what: str) -> None:
@@ -101,21 +102,23 @@ class RobotSettings(Settings):
         'config/models/sagittal.yaml',
         'model file (URDF, feet, controlled joints, push chain), absolute or relative to the '
         'package share directory')
-    joints: tuple[str, ...] = setting(('ankle', 'hip'),
-                                      'controlled joints, in command order (each joint of the '
-                                      'model once)')
+    joints: tuple[str, ...] = setting((), 'controlled joints, in command order (each joint of '
+                                      "the model once; empty: the model file's order)")
     foot_wrench_topics: tuple[str, ...] = setting((
     ), "one geometry_msgs/WrenchStamped topic per foot, in the model file's contact order; empty: "
                                                   '/<contact name>/wrench')
     control_period: float = setting(0.01, 'control period T (s)', POSITIVE)
 
+    def joint_order(self, model_names: Sequence[str]) -> JointOrder:
+        """Return the ``joints`` order against a model's joint names (empty: the model's order)."""
+        return JointOrder(model_names, self.joints or model_names, "parameter 'joints'")
+
     def __post_init__(self) -> None:
         super().__post_init__()
         require(isinstance(self.model, str) and self.model.strip() != '', 'model', self.model,
                 'must name a model file')
-        require(
-            len(self.joints) > 0 and len(set(self.joints)) == len(self.joints), 'joints',
-            self.joints, 'must be a non-empty list of distinct joint names')
+        require(len(set(self.joints)) == len(self.joints), 'joints', self.joints,
+                "must be distinct joint names (or empty: the model file's order)")
         require(
             all(
                 isinstance(t, str) and t.startswith('/') and len(t) > 1

@@ -265,10 +265,9 @@ def load_model(settings: RobotSettings) -> ContactRobot:
     """
     # Imported here: the model needs Pinocchio, which the recorder and the player never load.
     from balance_ros.core.model.contact_robot import load_robot
-    from balance_ros.core.model.joints import JointOrder
 
     robot = load_robot(resolve_path(settings.model))
-    JointOrder(robot.joint_names, settings.joints, "parameter 'joints'")
+    settings.joint_order(robot.joint_names)
     settings.foot_topics([c.name for c in robot.contacts])
     return robot
 

@@ -41,7 +41,7 @@ class GainSchedulerNode(Node):
         self._scheduler = GainScheduler(model, st, load_table(resolve_path(st.impulse_table),
                                                               model),
                                         load_table(resolve_path(st.constant_table), model))
-        self._labels = interfaces.gain_labels(st.joints, self._scheduler.state_names)
+        self._labels = interfaces.gain_labels(self._scheduler.joints, self._scheduler.state_names)
         self._diagnostics = Diagnostics(self)
         self._gains = self.create_publisher(Float64MultiArray, interfaces.GAINS, LATCHED)
         self._desired = self.create_publisher(JointState, interfaces.DESIRED_STATE, LATCHED)
@@ -104,7 +104,7 @@ class GainSchedulerNode(Node):
         self._gains.publish(message)
         state = JointState()
         state.header.stamp = Time(nanoseconds=nanoseconds).to_msg()
-        state.name = list(self._scheduler.settings.joints)
+        state.name = list(self._scheduler.joints)
         state.position = [float(x) for x in desired[:rows]]
         state.velocity = [float(x) for x in desired[rows:]]
         state.effort = [float(x) for x in efforts]

@@ -144,9 +144,9 @@ class SimulatorNode(Node):
 
         st = self.settings
         self.get_logger().info(
-            f'{st.mode}: joints {list(st.joints)}, control period {st.control_period} s, physics '
-            f'{st.physics_dt} s, robot profile {profile.name!r}; owns /clock and runs on wall '
-            'time (use_sim_time forced false)'
+            f'{st.mode}: joints {list(self._order.names)}, control period {st.control_period} s, '
+            f'physics {st.physics_dt} s, robot profile {profile.name!r}; owns /clock and runs on '
+            'wall time (use_sim_time forced false)'
         )
         self._thread = threading.Thread(target=self._run, name='simulator-loop', daemon=True)
         self._thread.start()

@@ -359,9 +359,8 @@ class SafeController:
                  startup: Schedule) -> None:
         self._settings = settings
         self._model = model
-        # model joint m is command entry where[m]; the command lists tau in the inverse order
-        where = name_indices(settings.joints, model.joint_names, "parameter 'joints'")
-        self._command_index = np.argsort(where)
+        # command entry c is model joint _command_index[c]
+        self._command_index = settings.joint_order(model.joint_names).model_indices
         self._limit = np.asarray(model.effort_limit, dtype=float)
         self._levers = model.foot_levers()
         self._feet = tuple(c.name for c in model.contacts)

@@ -102,9 +102,10 @@ class GainScheduler:
                 raise TableError(
                     f"{table.path or '<gain table>'}: state order {table.states} differs from "
                     f"the model's {model.state_names}")
-        require(sorted(settings.joints) == sorted(model.joint_names), 'joints', settings.joints,
-                f"must name each joint of the model once ({', '.join(model.joint_names)})")
-        self._order = np.array([model.joint_names.index(j) for j in settings.joints])
+        order = settings.joint_order(model.joint_names)
+        self.joints = order.names
+        """The command order of the joints (the ``joints`` parameter's, else the model's)."""
+        self._order = order.model_indices
         self._stamp: float | None = None
         self.out_of_order = False
         """Whether the last estimate was older than the one before it."""
@@ -114,7 +115,7 @@ class GainScheduler:
     @property
     def state_names(self) -> tuple[str, ...]:
         """State names in command order: each joint's position, then each joint's velocity."""
-        joints = self.settings.joints
+        joints = self.joints
         return tuple(f'{j}.position' for j in joints) + tuple(f'{j}.velocity' for j in joints)
 
     def in_command_order(self, schedule: Schedule) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -21,7 +21,7 @@ A robot profile (``core.dynamics.profile``) makes the robot a real one: its sens
 noise, quantisation and bias, its drives act a delay later with ripple, and the robot simulated
 (:attr:`Simulation.true_robot`) has its link inertias off from the model that everybody else uses.
 
-Everything is in model joint order; :class:`JointOrder` maps a message's joint order to it.
+Everything is in model joint order; ``settings.joint_order`` maps a message's joint order to it.
 """
 
 from __future__ import annotations
@@ -40,7 +40,6 @@ from balance_ros.core.dynamics.rigid import GroundReaction
 from balance_ros.core.errors import BalanceError, ConfigError
 from balance_ros.core.io.interfaces import PushWrench
 from balance_ros.core.model.contact_robot import ContactRobot, Phase
-from balance_ros.core.model.joints import JointOrder
 from balance_ros.core.model.robot import PushPoint
 from balance_ros.core.optimization.statics import Statics
 from balance_ros.core.settings import (
@@ -111,12 +110,12 @@ class SimulatorSettings(RobotSettings):
             round(ratio) >= 1 and abs(ratio - round(ratio)) < 1e-6, 'control_period',
             self.control_period, f'must be an integer multiple of physics_dt = {self.physics_dt}')
         require(
-            len(self.initial_positions) in (0, len(self.joints)) and all(
-                isinstance(v, (int, float)) and math.isfinite(v) for v in self.initial_positions),
+            (not self.joints or len(self.initial_positions) in (0, len(self.joints)))
+            and all(isinstance(v, (int, float)) and math.isfinite(v)
+                    for v in self.initial_positions),
             'initial_positions', self.initial_positions,
-            f'must be empty or {len(self.joints)} finite numbers (one per joint of '
-            f'{list(self.joints)})'
-        )
+            'must be empty or finite numbers, one per joint of `joints` '
+            f'{list(self.joints)} (the model has them when `joints` is empty)')
 
     @property
     def substeps(self) -> int:
@@ -191,7 +190,7 @@ class Simulation:
         self.robot = robot
         self.settings = settings
         self.profile = profile
-        self.order = JointOrder(robot.joint_names, settings.joints, "parameter 'joints'")
+        self.order = settings.joint_order(robot.joint_names)
         self.true_robot = perturbed_robot(robot, profile)
         """The robot simulated: ``robot`` with the profile's model error (``robot`` itself
         without)."""
@@ -203,6 +202,10 @@ class Simulation:
         self._n = robot.nu
         self._middle = (robot.position_upper + robot.position_lower) / 2
         self._half_range = (robot.position_upper - robot.position_lower) / 2
+        require(
+            len(settings.initial_positions) in (0, robot.nu), 'initial_positions',
+            settings.initial_positions,
+            f'must be empty or {robot.nu} numbers (one per joint of {list(self.order.names)})')
         rest = (self.order.to_model(settings.initial_positions) if settings.initial_positions
                 else np.zeros(robot.nu))
         require(

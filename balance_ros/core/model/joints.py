@@ -41,6 +41,11 @@ class JointOrder:
         self._to_model = name_indices(self.names, model_names, source)
         self._from_model = name_indices(model_names, self.names, source)
 
+    @property
+    def model_indices(self) -> np.ndarray:
+        """Each of ``names``' index in model order (len(names),)."""
+        return self._from_model
+
     def to_model(self, values: Sequence[float]) -> np.ndarray:
         """Values in this order, re-ordered to model order; ConfigError on a wrong count."""
         values = np.asarray(values, dtype=float)
