@@ -773,3 +773,36 @@ def test_sensor_settings_follow_the_profile(undelayed: RobotProfile) -> None:
     assert noisy.position_noise_revolute == pytest.approx(math.hypot(
         undelayed.position_noise_revolute, undelayed.encoder_resolution_revolute / math.sqrt(12)))
     assert sensor_settings(base, NOMINAL) is base
+
+
+DIRECTION_FORCE = 20.0
+"""Issue 10's direction target applies to pushes above this force (N)."""
+DIRECTION_TOLERANCE = math.radians(5.0)
+"""Issue 10's direction target (rad) for pushes above DIRECTION_FORCE."""
+
+
+def test_profiled_3d_pushes_keep_their_direction(realistic: RobotProfile) -> None:
+    """
+    Under the full realistic profile the 3-D pushes above 20 N are aimed within 5°.
+
+    bags/3d_mixed_sequence on the shipped 3-D tables: run_analysis scores an impulse 50 ms after it
+    ended, while it still runs; its direction is then the impulse's so far, which gives its size
+    (measured ≤ 1.8° over seeds 1, 2, 3 and 9; the filtered force's direction gave 18.5°).  The
+    released impulses keep a direction within 5° as well.
+    """
+    model = robot('3d')
+    tables = [load_table(REPO / 'gain_tables' / f'3d_{k}.json', model)
+              for k in ('impulse', 'constant')]
+    settings = sensor_settings(
+        node_settings(EstimatorSettings, 'push_estimator', model, str(model.spec.path)), realistic)
+    run = replay_bag(model, *tables, REPO / 'bags' / '3d_mixed_sequence', profile=realistic,
+                     estimator=settings)
+    assert run.fall is None, run.fall
+    strong = [e for e in push_episodes(run.record(model.joint_names))
+              if e.force > DIRECTION_FORCE]
+    assert len(strong) == 3 and all(e.impulsive for e in strong), strong
+    direction = ESTIMATE_FIELDS.index('direction')
+    for e in strong:
+        assert e.direction_error < DIRECTION_TOLERANCE, e
+        released = _released(run, e)[direction]
+        assert abs(math.remainder(released - e.true_direction, 2 * math.pi)) < DIRECTION_TOLERANCE

@@ -33,7 +33,8 @@ the rms (``onset_sigmas``).
 Pushes are classified with onset/release hysteresis: one that ends within
 ``impulse_max_duration`` of its onset is an impulse, sized by its integrated impulse; a longer
 one is a constant push, sized by its current force.  The direction is that of the horizontal
-force (0 forward, clockwise from above positive): any direction, ±π/2 for the lateral model.
+vector that gives the size (0 forward, clockwise from above positive): any direction, ±π/2 for
+the lateral model.
 
 Sensor convention (the simulator's): the effort of a joint state is the actuator effort held over
 the period that ends at its stamp, and the foot wrenches of that stamp were measured under it, as
@@ -604,7 +605,9 @@ class PushEstimator:
     standard impulse's at the current force (force × IMPULSE_DURATION) and the impulse so far: the
     force estimate lags the push, and as it decays after the push has ended, force ×
     IMPULSE_DURATION alone fell to a small impulse's gains just when the robot needed the largest
-    torques (the suite lost 12.8 → 9.7 N·s forward).
+    torques (the suite lost 12.8 → 9.7 N·s forward).  Its direction is that of the same vector:
+    the decaying force's direction is mostly noise (18.5° off on the 3-D bag under the realistic
+    profile, against 1.0° for the impulse so far).
     """
 
     def __init__(self, model: ContactRobot, settings: EstimatorSettings) -> None:
@@ -693,13 +696,15 @@ class PushEstimator:
         height = self._fit.height()
         if height is not None:
             self._height = height
-        self._direction = direction
         elapsed = stamp - self._onset
-        impulse, _ = _size_direction(self._push_impulse(stamp))
+        impulse, impulse_direction = _size_direction(self._push_impulse(stamp))
         if elapsed <= st.impulse_max_duration + STAMP_RESOLUTION:
             kind, size = PushKind.IMPULSE, max(force * IMPULSE_DURATION, impulse)
+            if impulse > force * IMPULSE_DURATION:
+                direction = impulse_direction
         else:
             kind, size = PushKind.CONSTANT, force
+        self._direction = direction
         return PushEstimate(stamp, kind, size, self._height, direction, force, impulse, elapsed)
 
     def _push_impulse(self, stamp: float) -> np.ndarray:
