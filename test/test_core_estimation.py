@@ -38,7 +38,7 @@ from balance_ros.core.estimation.observer import (
     NOISY_IMPULSE_MAX_DURATION, NOISY_OBSERVER_GAIN, PushEstimator, sensor_settings, StampPairer,
 )
 from balance_ros.core.io.interfaces import ESTIMATE_FIELDS, PushEstimate, PushWrench
-from balance_ros.core.io.run_analysis import push_episodes, PushEpisode
+from balance_ros.core.io.run_analysis import direction_difference, push_episodes, PushEpisode
 from balance_ros.core.model.contact_robot import ContactRobot
 from balance_ros.core.model.push import Push, PushKind
 from balance_ros.core.model.robot import RobotModel
@@ -793,10 +793,7 @@ def test_profiled_3d_pushes_keep_their_direction(realistic: RobotProfile) -> Non
     model = robot('3d')
     tables = [load_table(REPO / 'gain_tables' / f'3d_{k}.json', model)
               for k in ('impulse', 'constant')]
-    settings = sensor_settings(
-        node_settings(EstimatorSettings, 'push_estimator', model, str(model.spec.path)), realistic)
-    run = replay_bag(model, *tables, REPO / 'bags' / '3d_mixed_sequence', profile=realistic,
-                     estimator=settings)
+    run = _profiled_run((model, *tables), realistic, '3d_mixed_sequence')
     assert run.fall is None, run.fall
     strong = [e for e in push_episodes(run.record(model.joint_names))
               if e.force > DIRECTION_FORCE]
@@ -805,4 +802,4 @@ def test_profiled_3d_pushes_keep_their_direction(realistic: RobotProfile) -> Non
     for e in strong:
         assert e.direction_error < DIRECTION_TOLERANCE, e
         released = _released(run, e)[direction]
-        assert abs(math.remainder(released - e.true_direction, 2 * math.pi)) < DIRECTION_TOLERANCE
+        assert abs(direction_difference(released, e.true_direction)) < DIRECTION_TOLERANCE, e
