@@ -21,6 +21,7 @@ simulator:
     # initial_positions: []  (unset) rest posture at start and on reset (rad or m), one per joint in `joints` order, every foot on the ground; empty: upright
     duration: 0.0  # [dynamic] stop after this much sim time (s) and exit; 0: run until stopped
     min_subscribers: 1  # the run starts once /joint_states has this many matched subscribers (in lockstep also the commands a publisher): 3 for estimator, controller and recorder, so none misses the start
+    min_push_publishers: 0  # the run also waits for /push/request to have this many matched publishers, as seen by the simulator: 1 with a push player, whose first request a reader not yet matched to it would lose (the player's own subscriber count shows only its side of the match)
     latency_window: 1000  # periods in the rolling latency and real-time-factor statistics
     profile: ''  # robot profile file (config/profiles/*.yaml: sensor noise, actuation delay, model error), absolute or relative to the package share directory; empty: the ideal robot
 

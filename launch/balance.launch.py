@@ -1,22 +1,26 @@
 """
 Launch the balance_ros node suite on a real ROS 2 Jazzy install.
 
-    ros2 launch balance_ros balance.launch.py                      # sagittal model, simulator in
-    lockstep ros2 launch balance_ros balance.launch.py model:=lateral       # the lateral model
-    (config/lateral.yaml) ros2 launch balance_ros balance.launch.py bag:=<push bag dir>  # also
-    replay a push bag ros2 launch balance_ros balance.launch.py record:=<bag dir>    # where the
-    recorder writes the run ros2 launch balance_ros balance.launch.py simulator:=false     # drive
-    your own robot
+::
+
+    ros2 launch balance_ros balance.launch.py                      # sagittal, lockstep simulator
+    ros2 launch balance_ros balance.launch.py model:=lateral       # the lateral model
+    ros2 launch balance_ros balance.launch.py bag:=<push bag dir>  # also replay a push bag
+    ros2 launch balance_ros balance.launch.py record:=<bag dir>    # where the recorder writes
+    ros2 launch balance_ros balance.launch.py simulator:=false     # drive your own robot
 
 Arguments, each of which takes effect whatever the parameter file says:
 
-* ``model``: ``sagittal`` or ``lateral``; the ``model`` parameter of the simulator, estimator,
-  scheduler and controller (``config/models/<model>.yaml``) and the default ``params_file``.
+* ``model``: ``sagittal``, ``lateral`` or ``3d``; the ``model`` parameter of the simulator,
+  estimator, scheduler and controller (``config/models/<model>.yaml``) and the default
+  ``params_file``.
   A ``params_file`` of another model makes the nodes stop, naming the ``joints`` parameter.
 * ``params_file``: every node's parameters (``share/balance_ros/config/<model>.yaml``; the
   ``/**: ros__parameters:`` format with one section per node).
 * ``simulator``: ``true`` starts the Pinocchio simulator.
-* ``bag``: a push bag for the push player (its ``bag`` parameter); empty: no player.
+* ``bag``: a push bag for the push player (its ``bag`` parameter); empty: no player.  With a
+  bag the simulator waits for the player (its ``min_push_publishers`` 1), so that the player's
+  first request does not go to a simulator not yet matched to it.
 * ``record``: the recorder's bag directory (its ``output`` parameter).
 
 Precedence: a parameter file's node section (``recorder: ros__parameters:``) beats every ``/**``
@@ -61,10 +65,11 @@ def generate_launch_description() -> LaunchDescription:
         'model':
         ParameterValue(['config/models/', LaunchConfiguration('model'), '.yaml'], value_type=str)
     }
+    with_bag = PythonExpression(["'", LaunchConfiguration('bag'), "' != ''"])
     return LaunchDescription([
         DeclareLaunchArgument(
             'model', default_value='sagittal',
-            description='model: sagittal or lateral (config/models/<model>.yaml; '
+            description='model: sagittal, lateral or 3d (config/models/<model>.yaml; '
             'config/<model>.yaml is its parameter file)'),
         DeclareLaunchArgument(
             'params_file', default_value=[
@@ -78,12 +83,16 @@ def generate_launch_description() -> LaunchDescription:
                               description='push bag to replay (empty: none)'),
         DeclareLaunchArgument('record', default_value='out/run_bag',
                               description='run bag directory'),
-        _node('simulator', robot, IfCondition(LaunchConfiguration('simulator'))),
+        _node('simulator', {
+            **robot, 'min_push_publishers':
+            ParameterValue(PythonExpression(["1 if '", LaunchConfiguration('bag'), "' else 0"]),
+                           value_type=int)
+        }, IfCondition(LaunchConfiguration('simulator'))),
         _node('push_estimator', robot),
         _node('gain_scheduler', robot),
         _node('torque_controller', robot),
         _node('recorder',
               {'output': ParameterValue(LaunchConfiguration('record'), value_type=str)}),
         _node('push_player', {'bag': ParameterValue(LaunchConfiguration('bag'), value_type=str)},
-              IfCondition(PythonExpression(["'", LaunchConfiguration('bag'), "' != ''"]))),
+              IfCondition(with_bag)),
     ])

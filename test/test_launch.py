@@ -120,7 +120,7 @@ class _Launch:
         if isinstance(node, ast.Constant):
             return node.value
         if isinstance(node, ast.Name):
-            return scope[node.id] if node.id in scope else {'str': str}[node.id]
+            return scope[node.id] if node.id in scope else {'str': str, 'int': int}[node.id]
         if isinstance(node, ast.List):
             return [self._eval(e, scope) for e in node.elts]
         if isinstance(node, ast.Dict):
@@ -146,8 +146,9 @@ class _Launch:
         if name == 'PythonExpression':
             return lambda: str(eval(self._text(args[0])))
         if name == 'ParameterValue':
-            assert kwargs == {'value_type': str}, kwargs
-            return lambda: self._text(args[0])
+            value_type = kwargs.pop('value_type')
+            assert not kwargs and value_type in (str, int), (value_type, kwargs)
+            return lambda: value_type(self._text(args[0]))
         if name == 'IfCondition':
             return lambda: self._text(args[0]).lower() in ('true', '1')
         if name == 'DeclareLaunchArgument':
@@ -268,6 +269,7 @@ def test_defaults_run_the_sagittal_suite_without_a_player(tmp_path: Path) -> Non
             assert settings.model == 'config/models/sagittal.yaml' and settings.joints == ('ankle',
                                                                                            'hip')
     assert effective(nodes['recorder'], tmp_path)[2].output == 'out/run_bag'
+    assert effective(nodes['simulator'], tmp_path)[2].min_push_publishers == 0
 
 
 def test_record_and_bag_beat_the_parameter_file(tmp_path: Path) -> None:
@@ -275,12 +277,13 @@ def test_record_and_bag_beat_the_parameter_file(tmp_path: Path) -> None:
     record:= and bag:= reach the recorder and the player.
 
     Whose sections in the parameter file name other values (the bug: launch_ros wrote the dicts
-    under /**, which node sections beat).
+    under /**, which node sections beat).  With a bag the simulator waits for the player.
     """
     nodes = launch({'record': str(tmp_path / 'my_run'), 'bag': '123'})
     assert effective(nodes['recorder'], tmp_path)[2].output == str(tmp_path / 'my_run')
     assert effective(nodes['push_player'],
                      tmp_path)[2].bag == '123'  # a string, though YAML would read a number
+    assert effective(nodes['simulator'], tmp_path)[2].min_push_publishers == 1
 
 
 def test_model_selects_the_model_and_its_parameter_file(tmp_path: Path) -> None:

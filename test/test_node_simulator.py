@@ -410,6 +410,43 @@ def test_realtime_mode_runs_against_wall_time(context: Context, tmp_path: Path) 
     assert clocks[-1][0] == int(REALTIME_DURATION * 1e9)
 
 
+def test_the_run_waits_for_min_push_publishers(context: Context, tmp_path: Path) -> None:
+    """
+    With min_push_publishers 1 no /clock comes until a /push/request writer is matched to it.
+
+    Though /joint_states has its subscriber; then the run starts (and ends after ``duration``).
+    """
+    log = tmp_path / 'gated.log'
+    node = Node('gated_test_peer', context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    clocks: list[int] = []
+    node.create_subscription(Clock, interfaces.CLOCK, lambda m: clocks.append(ns(m.clock)),
+                             RELIABLE)
+    states = node.create_subscription(JointState, interfaces.JOINT_STATES, lambda m: None,
+                                      RELIABLE)
+    process = start_simulator(log, 'mode:=realtime', 'duration:=0.2', 'min_push_publishers:=1')
+    try:
+        deadline = time.monotonic() + WAIT
+        while not states.get_publisher_count() and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.02)
+        assert states.get_publisher_count(), log.read_text()[-3000:]
+        waited = time.monotonic() + 1.0
+        while time.monotonic() < waited:
+            executor.spin_once(timeout_sec=0.02)
+        assert not clocks and process.poll() is None, log.read_text()[-3000:]
+        assert '1 publisher(s) of /push/request' in log.read_text()
+        node.create_publisher(WrenchStamped, interfaces.PUSH_REQUEST, RELIABLE)
+        deadline = time.monotonic() + WAIT
+        while process.poll() is None and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.02)
+        assert process.wait(timeout=WAIT) == 0, log.read_text()[-3000:]
+    finally:
+        node.destroy_node()
+        stop(process, log)
+    assert clocks and clocks[-1] == 200_000_000, log.read_text()[-3000:]
+
+
 def test_bad_parameter_exits_2(tmp_path: Path) -> None:
     """An invalid parameter stops the node with exit code 2 and a message naming it."""
     log = tmp_path / 'bad.log'

@@ -10,10 +10,12 @@ ideal robot) these are the readings of noisy sensors of a robot unlike its model
 mode it then waits for the first command on /effort_controller/commands that arrives after that (at
 most ``lockstep_timeout`` wall seconds, else it holds the last command and reports "controller
 late"), and steps one period; /clock advances only when a period is stepped.  Lockstep starts once
-a controller is there (a subscriber of /joint_states and a publisher of commands).  In ``realtime``
-mode it steps the physics against wall time (paced at ``real_time_factor`` sim seconds per wall
-second), publishing /clock each physics step, and applies
-commands as they come; a period whose command has not arrived by the next period boundary counts as
+a controller is there (a subscriber of /joint_states and a publisher of commands); either mode
+also waits for ``min_push_publishers`` publishers of /push/request to be matched to its reader
+(the push player: a request it sends before then can be lost to the half-made match).  In
+``realtime`` mode it steps the physics against wall time (paced at ``real_time_factor`` sim
+seconds per wall second), publishing /clock each physics step, and applies commands as they
+come; a period whose command has not arrived by the next period boundary counts as
 late (``late_periods`` of the loop status).
 
 Behaviour on bad input (each a /diagnostics episode, the node keeps going): a command of the wrong
@@ -137,7 +139,8 @@ class SimulatorNode(Node):
         self._loop_pub = self.create_publisher(DiagnosticArray, interfaces.DIAGNOSTICS, RELIABLE)
         self._command_sub = self.create_subscription(
             Float64MultiArray, interfaces.EFFORT_COMMANDS, self._on_command, RELIABLE)
-        self.create_subscription(WrenchStamped, interfaces.PUSH_REQUEST, self._on_push, RELIABLE)
+        self._push_sub = self.create_subscription(WrenchStamped, interfaces.PUSH_REQUEST,
+                                                  self._on_push, RELIABLE)
         self.create_service(Trigger, interfaces.RESET_SERVICE, self._on_reset)
         self.create_timer(1.0, self._publish_loop_status,
                           clock=WallClock(clock_type=ClockType.STEADY_TIME))
@@ -326,16 +329,20 @@ class SimulatorNode(Node):
         """
         Until /joint_states has min_subscribers matched subscribers.
 
-        (and, with ``controller``, the commands a publisher), so nobody misses the start.
+        And /push/request min_push_publishers matched publishers (with ``controller``, the
+        commands one too), so nobody misses the start.
         """
         self._status = 'waiting for peers'
         wanted = self.settings.min_subscribers
+        pushers = self.settings.min_push_publishers
         self.get_logger().info(
             f'waiting for {wanted} subscriber(s) of {interfaces.JOINT_STATES}' +
+            (f', {pushers} publisher(s) of {interfaces.PUSH_REQUEST}' if pushers else '') +
             (f' and a publisher of {interfaces.EFFORT_COMMANDS}' if controller else ''))
         while not self._stop.wait(DISCOVERY_POLL):
-            if self._joint_pub.get_subscription_count() >= wanted and (
-                    not controller or self._command_sub.get_publisher_count()):
+            if (self._joint_pub.get_subscription_count() >= wanted
+                    and self._push_sub.get_publisher_count() >= pushers
+                    and (not controller or self._command_sub.get_publisher_count())):
                 return
 
     def _lockstep(self) -> None:

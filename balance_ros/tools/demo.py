@@ -47,6 +47,9 @@ import yaml
 REPO = Path(__file__).resolve().parents[2]
 DEFAULT_MODEL = 'sagittal'
 OPTIMIZE_COMMAND = 'balance-optimize config/optimize_{model}.yaml'
+STARTUP_TIMEOUT = 60.0
+"""Wall seconds the nodes have to come up and match before the simulator starts (the player waits
+as long for its subscribers before reporting it)."""
 SETTLE_TIME = 0.5
 """Wall seconds the nodes are left, once the simulator has stopped, before the rest are stopped:
 ten of Fast DDS's 50 ms heartbeats (config/dds/fastdds.xml), after which a lost sample is
@@ -318,8 +321,10 @@ def run_scenario(
     print(f"ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']} (localhost only); node logs in {output}/",
           file=sys.stderr)
     # the recorder subscribes everything; estimator and controller take the joint states, the
-    # scheduler the estimate, the controller the schedule
-    expected = {interfaces.JOINT_STATES: 3 if scheduled else 2, interfaces.EFFORT_COMMANDS: 1}
+    # scheduler the estimate, the controller the schedule; before the simulator starts, the
+    # recorder alone reads the push requests
+    expected = {interfaces.JOINT_STATES: 3 if scheduled else 2, interfaces.EFFORT_COMMANDS: 1,
+                interfaces.PUSH_REQUEST: 1}
     if scheduled:
         expected |= {interfaces.PUSH_ESTIMATE: 2, interfaces.DESIRED_STATE: 2,
                      interfaces.GAINS: 2}
@@ -329,10 +334,15 @@ def run_scenario(
         overrides |= {
             'push_estimator': estimator_parameters(model, profile), 'gain_scheduler': scheduler
         }
-    overrides |= {'torque_controller': controller,
-                  'simulator': {'mode': mode, 'min_subscribers': expected[interfaces.JOINT_STATES],
-                                'real_time_factor': float(real_time_factor)}
-                  | ({'profile': str(profile)} if profile else {})}
+    # the player (always in its own process) starts once the simulator and the recorder are
+    # matched to it; the simulator, once its own reader is matched to the player
+    overrides |= {
+        'torque_controller': controller,
+        'push_player': {'bag': str(bag), 'tail': float(tail), 'exit_when_done': True,
+                        'min_subscribers': 2, 'wait_timeout': STARTUP_TIMEOUT},
+        'simulator': {'mode': mode, 'min_subscribers': expected[interfaces.JOINT_STATES],
+                      'min_push_publishers': 1, 'real_time_factor': float(real_time_factor)}
+        | ({'profile': str(profile)} if profile else {})}
     try:
         if container:
             suite.start(
@@ -342,12 +352,10 @@ def run_scenario(
         for name, extra in overrides.items():
             if name not in container:
                 if name == 'simulator':  # last, once the others listen and are matched
-                    wait_until_matched(expected, [n for n in overrides if n != name], 60.0,
-                                       suite)
+                    wait_until_matched(expected, [n for n in overrides if n != name],
+                                       STARTUP_TIMEOUT, suite)
                 suite.start(name, **extra)
-        # the simulator and the recorder must both hear the first request
-        player = suite.start('push_player', bag=str(bag), tail=float(tail), exit_when_done=True,
-                             min_subscribers=2)
+        player = suite.processes['push_player']
         deadline = time.monotonic() + timeout
         while player.poll() is None and time.monotonic() < deadline and not suite.failed():
             time.sleep(0.2)

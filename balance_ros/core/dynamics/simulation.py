@@ -95,6 +95,11 @@ class SimulatorSettings(RobotSettings):
         'the commands a publisher): 3 for estimator, controller and recorder, so none misses the '
         'start',
         Range(1))
+    min_push_publishers: int = setting(
+        0, 'the run also waits for /push/request to have this many matched publishers, as seen '
+        'by the simulator: 1 with a push player, whose first request a reader not yet matched to '
+        "it would lose (the player's own subscriber count shows only its side of the match)",
+        Range(0))
     latency_window: int = setting(
         1000, 'periods in the rolling latency and real-time-factor statistics', Range(1))
     profile: str = setting(
