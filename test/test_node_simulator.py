@@ -61,6 +61,14 @@ def start_simulator(log: Path, *parameters: str) -> subprocess.Popen:
     return subprocess.Popen(args, stdout=log.open('w'), stderr=subprocess.STDOUT)
 
 
+def spin_while(executor: SingleThreadedExecutor, keep_going: Callable[[], bool],
+               seconds: float) -> None:
+    """Spin the executor while ``keep_going()`` holds, for at most ``seconds`` of wall time."""
+    deadline = time.monotonic() + seconds
+    while keep_going() and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.02)
+
+
 def stop(process: subprocess.Popen, log: Path) -> int:
     """SIGINT the process and return its exit code."""
     if process.poll() is None:
@@ -394,9 +402,7 @@ def test_realtime_mode_runs_against_wall_time(context: Context, tmp_path: Path) 
     node.create_subscription(JointState, interfaces.JOINT_STATES, lambda m: None, RELIABLE)
     process = start_simulator(log, 'mode:=realtime', f'duration:={REALTIME_DURATION}')
     try:
-        deadline = time.monotonic() + WAIT
-        while process.poll() is None and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.02)
+        spin_while(executor, lambda: process.poll() is None, WAIT)
         assert process.wait(timeout=WAIT) == 0, log.read_text()[-3000:]
     finally:
         node.destroy_node()
@@ -427,19 +433,13 @@ def test_the_run_waits_for_min_push_publishers(context: Context, tmp_path: Path)
                                       RELIABLE)
     process = start_simulator(log, 'mode:=realtime', 'duration:=0.2', 'min_push_publishers:=1')
     try:
-        deadline = time.monotonic() + WAIT
-        while not states.get_publisher_count() and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.02)
+        spin_while(executor, lambda: not states.get_publisher_count(), WAIT)
         assert states.get_publisher_count(), log.read_text()[-3000:]
-        waited = time.monotonic() + 1.0
-        while time.monotonic() < waited:
-            executor.spin_once(timeout_sec=0.02)
+        spin_while(executor, lambda: True, 1.0)
         assert not clocks and process.poll() is None, log.read_text()[-3000:]
         assert '1 publisher(s) of /push/request' in log.read_text()
         node.create_publisher(WrenchStamped, interfaces.PUSH_REQUEST, RELIABLE)
-        deadline = time.monotonic() + WAIT
-        while process.poll() is None and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.02)
+        spin_while(executor, lambda: process.poll() is None, WAIT)
         assert process.wait(timeout=WAIT) == 0, log.read_text()[-3000:]
     finally:
         node.destroy_node()
