@@ -23,13 +23,18 @@ with the covariance of the joint readings' noise (``position_noise_*``, ``veloci
 through the com Jacobian; the positions carry the momentum far better than noisy velocities do.
 With exact readings (the defaults) it reads the momentum alone and trusts it.  S(t), the
 unexplained change of its momentum, is the push's impulse so far.  The generalized one filters
-its residual rate with a first-order lag (``observer_gain``), and the height fit takes the rate
-of S through that same lag, so that the force and τ_ext stay consistent during transients.  The
-push height is the point of the push chain whose J_pᵀ F best matches τ_ext in least squares over
-the samples of the current push (closed form per body, since J_pᵀ F is affine in the height
-along a body).  While no push runs, the residuals' offsets (sensor bias, model error) and the
-force's rms are learnt (``tare_time``); the offsets are subtracted, and the thresholds rise with
-the rms (``onset_sigmas``).
+its residual rate with a first-order lag (``observer_gain``).  The push height is the point of
+the push chain whose J_pᵀ F best matches τ_ext over the samples of the current push (closed form
+per body, since J_pᵀ F is affine in the height along a body), F being the momentum reading's own
+unexplained rate through that same lag: the same readings and dynamics as τ_ext.  Its noise
+would bias a least-squares height low (errors in variables: −0.2 to −0.3 m at the head under
+the realistic profile), so while the push may still be an impulse the fit is by instrumental
+variables, the instrument the filter's rate of S through the lag (low noise; alone as F it lags
+τ_ext, with the same bias).  A constant push, at a steady force, is fitted by least squares on
+that instrument (its estimate varies less), as is one whose instrument is weak
+(IV_MIN_CORRELATION).  With exact readings the two forces are one.  While no push runs, the
+residuals' offsets (sensor bias, model error) and the force's rms are learnt (``tare_time``);
+the offsets are subtracted, and the thresholds rise with the rms (``onset_sigmas``).
 Pushes are classified with onset/release hysteresis: one that ends within
 ``impulse_max_duration`` of its onset is an impulse, sized by its integrated impulse; a longer
 one is a constant push, sized by its current force.  The direction is that of the horizontal
@@ -255,11 +260,34 @@ def _chain_segments(robot: ContactRobot) -> tuple[_Segment, ...]:
     return tuple(segments)
 
 
+def _affine(jac: np.ndarray, rotation: np.ndarray, seg: _Segment,
+            force: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """
+    J_pᵀ F = a + b h on a body (a, b: nv, each).
+
+    Of its joint's Jacobian (6 × nv, LOCAL_WORLD_ALIGNED) and rotation (3 × 3), a world force (3,).
+    """
+    # point velocity = v_o + ω × r  =>  J_pᵀ F = J_vᵀ F + J_ωᵀ (r × F), r affine in h
+    b = jac[3:].T @ (pin.skew(rotation @ seg.slope) @ force)
+    return jac[:3].T @ force + jac[3:].T @ (
+        pin.skew(rotation @ seg.origin) @ force) - seg.low * b, b
+
+
+IV_MIN_CORRELATION = 0.7
+"""Least correlation Σ b(Z)·b(F) / √(Σ|b(Z)|² Σ|b(F)|²) of the instrument with the force for the
+instrumental-variables height, weaker instruments making it wild: the sagittal pushes under the
+realistic profile reach 0.74 to 0.97 by their release, the onsets of noise and of the rebound
+after an impulse −0.9 to 0.65."""
+
+
 class _HeightFit:
     """
-    Least-squares push height over samples: min_h Σ |J_p(h, q_k)ᵀ F_k − τ_ext,k|².
+    Push height over samples, τ_ext,k = J_p(h, q_k)ᵀ F_k + noise, two ways.
 
-    On each body J_pᵀ F = a + b h, so the normal equations per body are three sums.
+    On each body J_pᵀ F = a(F) + b(F) h; with instrument forces Z_k the instrumental-variables
+    height is Σ b(Z)·(τ − a(F)) / Σ b(Z)·b(F), clamped to the body, on the body of least
+    residual Σ |τ − a(F) − b(F) h|²: five sums per body.  The least-squares one is that with Z
+    for F.
     """
 
     def __init__(self, robot: ContactRobot) -> None:
@@ -270,11 +298,12 @@ class _HeightFit:
 
     def reset(self) -> None:
         """Forget the samples."""
-        self._sums = np.zeros((len(self._segments), 3))
+        self._sums = np.zeros((2, len(self._segments), 5))  # instrumental, least squares
 
-    def add(self, q: np.ndarray, force: np.ndarray, tau_ext: np.ndarray) -> None:
+    def add(self, q: np.ndarray, force: np.ndarray, instrument: np.ndarray,
+            tau_ext: np.ndarray) -> None:
         """
-        Add one sample: the push force (world) and generalized force (nv,).
+        Add one sample: the push force and its instrument (world; 3, each), τ_ext (nv,).
 
         At configuration q (nq,).
         """
@@ -283,23 +312,31 @@ class _HeightFit:
         for i, seg in enumerate(self._segments):
             jac = pin.getJointJacobian(pm, self._data, seg.joint_id, pin.LOCAL_WORLD_ALIGNED)
             rotation = self._data.oMi[seg.joint_id].rotation
-            # point velocity = v_o + ω × r  =>  J_pᵀ F = J_vᵀ F + J_ωᵀ (r × F), r affine in h
-            b = jac[3:].T @ (pin.skew(rotation @ seg.slope) @ force)
-            a = jac[:3].T @ force + jac[3:].T @ (
-                pin.skew(rotation @ seg.origin) @ force) - seg.low * b
-            err = tau_ext - a
-            sums = np.array([b @ b, b @ err, err @ err])
+            a, b = _affine(jac, rotation, seg, force)
+            a_z, b_z = _affine(jac, rotation, seg, instrument)
+            err, err_z = tau_ext - a, tau_ext - a_z
+            sums = np.array([[b_z @ b, b_z @ err, b @ b, b @ err, err @ err],
+                             [b_z @ b_z, b_z @ err_z, b_z @ b_z, b_z @ err_z, err_z @ err_z]])
             if np.all(np.isfinite(
                     sums)):  # a sample too large to square tells nothing about the height
-                self._sums[i] += sums
+                self._sums[:, i] += sums
 
-    def height(self) -> float | None:
-        """Return the best height over the samples so far; None when they carry no information."""
+    def height(self, instrumental: bool) -> float | None:
+        """
+        Return the best height over the samples so far; None when they carry no information.
+
+        By instrumental variables, on a body where the instrument's b correlates with the force's
+        by IV_MIN_CORRELATION at least, else by least squares.
+        """
         best, best_residual = None, math.inf
-        for seg, (bb, be, ee) in zip(self._segments, self._sums):
-            if bb <= 1e-12:
+        for i, seg in enumerate(self._segments):
+            zb, _, bb = self._sums[0, i, :3]
+            zz = self._sums[1, i, 2]
+            strong = instrumental and zb >= IV_MIN_CORRELATION * math.sqrt(zz * bb)
+            zb, ze, bb, be, ee = self._sums[0 if strong else 1, i]
+            if bb <= 1e-12 or abs(zb) <= 1e-12:
                 continue
-            h = min(max(be / bb, seg.low), seg.high)
+            h = min(max(ze / zb, seg.low), seg.high)
             residual = ee - 2 * h * be + h * h * bb
             if residual < best_residual:
                 best, best_residual = h, residual
@@ -368,6 +405,7 @@ class _Previous:
     effort: np.ndarray
     general: np.ndarray
     rest: np.ndarray
+    momentum: np.ndarray
 
 
 class _LinearFilter:
@@ -457,8 +495,11 @@ class _Observers:
         self.impulse = np.zeros(3)
         """Unexplained linear momentum change since the start (N·s): the pushes' impulse so far."""
         self.lagged_force = np.zeros(3)
-        """The impulse's rate through the generalized observer's lag (N, world; 3,): the push force
-        consistent with ``tau_ext`` in transients."""
+        """The impulse's rate through the generalized observer's lag (N, world; 3,): the height
+        fit's instrument."""
+        self.reading_force = np.zeros(3)
+        """The momentum reading's unexplained rate through the generalized observer's lag (N,
+        world; 3,): the push force with the dynamics and noise of ``tau_ext``."""
         self.tau_ext = np.zeros(self._robot.nv)
         """Generalized momentum residual: the push's generalized force (nv,, base included)."""
 
@@ -554,9 +595,11 @@ class _Observers:
             torque_rate = ((general - prev.general) / dt - self._robot.actuation(effort) - contact
                            - 0.5 * (prev.rest + rest))
             alpha = 1.0 - math.exp(-self._gain * dt)
+            reading_rate = (linear[3:] - prev.momentum - known) / dt
             self.lagged_force = self.lagged_force + alpha * (force_rate - self.lagged_force)
+            self.reading_force = self.reading_force + alpha * (reading_rate - self.reading_force)
             self.tau_ext = self.tau_ext + alpha * (torque_rate - self.tau_ext)
-        self._previous = _Previous(t, state, effort, general, rest)
+        self._previous = _Previous(t, state, effort, general, rest, linear[3:])
 
 
 def _size_direction(vector: np.ndarray) -> tuple[float, float]:
@@ -691,14 +734,16 @@ class PushEstimator:
                 return PushEstimate(stamp, None, 0.0, self._height, self._direction, 0.0, 0.0, 0.0)
             return PushEstimate(stamp, PushKind.IMPULSE, kept.size, kept.height, kept.direction,
                                 0.0, kept.size, stamp - kept.onset)
-        self._fit.add(q, obs.lagged_force - self._force_offset.value,
+        self._fit.add(q, obs.reading_force - self._force_offset.value,
+                      obs.lagged_force - self._force_offset.value,
                       obs.tau_ext - self._torque_offset.value)
-        height = self._fit.height()
+        elapsed = stamp - self._onset
+        may_be_impulse = elapsed <= st.impulse_max_duration + STAMP_RESOLUTION
+        height = self._fit.height(instrumental=may_be_impulse)
         if height is not None:
             self._height = height
-        elapsed = stamp - self._onset
         impulse, impulse_direction = _size_direction(self._push_impulse(stamp))
-        if elapsed <= st.impulse_max_duration + STAMP_RESOLUTION:
+        if may_be_impulse:
             kind, size = PushKind.IMPULSE, max(force * IMPULSE_DURATION, impulse)
             if impulse > force * IMPULSE_DURATION:
                 direction = impulse_direction
