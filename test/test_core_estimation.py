@@ -34,7 +34,7 @@ from balance_ros.core.dynamics.simulation import Simulation as SimulationEngine
 from balance_ros.core.dynamics.simulation import SimulatorSettings
 from balance_ros.core.errors import ConfigError
 from balance_ros.core.estimation.observer import (
-    EstimatorSettings, finite_vector, joint_state_arrays, NOISY_FORCE_DRIFT,
+    _HeightFit, EstimatorSettings, finite_vector, joint_state_arrays, NOISY_FORCE_DRIFT,
     NOISY_IMPULSE_MAX_DURATION, NOISY_OBSERVER_GAIN, PushEstimator, sensor_settings, StampPairer,
 )
 from balance_ros.core.io.interfaces import ESTIMATE_FIELDS, PushEstimate, PushWrench
@@ -49,8 +49,9 @@ from balance_ros.core.optimization.lqr import lqr_gains
 from balance_ros.core.optimization.rollout import RolloutFactory
 from balance_ros.core.optimization.statics import Statics
 from balance_ros.core.parameters import node_settings
-from factory import REPO, robot
+from factory import CASES, ModelCase, REPO, robot
 import numpy as np
+import pinocchio as pin
 import pytest
 
 PERIOD, PHYSICS_DT = 0.01, 0.001
@@ -578,6 +579,47 @@ def test_stamp_pairer_with_several_feet() -> None:
     assert pairer.add(1, 30, 'l30') == (('s30', 'l30', 'r30'), [(1, 20)])
 
 
+@pytest.mark.parametrize('case', CASES, ids=[c.name for c in CASES])
+def test_height_fit_is_not_biased_by_the_force_noise(case: ModelCase) -> None:
+    """
+    The instrumental-variables height stands where least squares on a noisy force falls low.
+
+    Synthetic samples at the standing posture: τ_ext = J_pᵀ F (2 N·m of noise) of 200 pulses of
+    50 N at 0.8 of the head height in the case's direction; the force read with 10 N of horizontal
+    white noise, the instrument the pulses 30 ms late.  Instrumental variables: within 2 cm
+    (measured 0.3 cm).  Least squares on the noisy force (its own instrument): over 4 cm low,
+    errors in variables (measured 4.6–11.9 cm).  Least squares on the late instrument
+    (``instrumental=False``): off by over 4 cm (5.4–13.3 cm).
+    """
+    model = robot(case.name)
+    q = ContactDynamics(model).standing_state().q
+    height = 0.8 * model.head_height()
+    point = model.push_point(height)
+    data = model.pin_model.createData()
+    pin.computeJointJacobians(model.pin_model, data, q)
+    jacobian = pin.getJointJacobian(model.pin_model, data, point.joint_id,
+                                    pin.LOCAL_WORLD_ALIGNED)
+    lever = data.oMi[point.joint_id].rotation @ point.local_point
+    point_jacobian = jacobian[:3] - pin.skew(lever) @ jacobian[3:]
+    unit = PushWrench(1.0, height, case.push_direction).to_wrench()[0]
+    steps = np.arange(20)
+    pulse = 50.0 * np.where(steps < 10, 1 - np.exp(-steps / 4), 0.0)
+    pulse[10:] = pulse[9] * np.exp(-(steps[10:] - 9) / 4)
+    pulses = np.tile(pulse, 200)
+    rng = np.random.default_rng(1)
+    instrumental, noisy, late = (_HeightFit(model) for _ in range(3))
+    for k, size in enumerate(pulses):
+        force, instrument = size * unit, pulses[max(k - 3, 0)] * unit
+        reading = force + np.append(rng.normal(0.0, 10.0, 2), 0.0)
+        tau = point_jacobian.T @ force + rng.normal(0.0, 2.0, model.nv)
+        instrumental.add(q, reading, instrument, tau)
+        noisy.add(q, reading, reading, tau)
+        late.add(q, instrument, instrument, tau)
+    assert abs(instrumental.height(instrumental=True) - height) < 0.02
+    assert noisy.height(instrumental=True) < height - 0.04
+    assert abs(late.height(instrumental=False) - height) > 0.04
+
+
 # --- under the realistic robot profile (issue 9), through the offline chain ----------------------
 
 SAGITTAL_BAGS = ('constant_series', 'impulse_series', 'mixed_sequence')
@@ -635,22 +677,23 @@ def profiled_bag(request: pytest.FixtureRequest, chain: tuple,
 
 PROFILED_PUSHES = {'constant_series': 4, 'impulse_series': 4, 'mixed_sequence': 6}
 """The pushes of each bag that the profiled run reaches: the constant and mixed bags are recovered;
-the impulse series topples the robot 1.4 s after its fourth impulse (10 N·s at the head; fall at
-16.39 s), which the nominal chain recovers, as it does the fifth (11 N·s)."""
+the impulse series topples the robot 1.6 s after its fourth impulse (10 N·s at the head; fall at
+16.57 s), which the nominal chain recovers, as it does the fifth (11 N·s)."""
 PROFILED_DETECTION_DELAY = 0.070
 """Shortfall: the detection delay reached instead of issue 9's 20 ms (DETECTION_DELAY).  The
 filtered force has to rise above the 5 N onset: measured 20–30 ms for the impulses (25–100 N over
 0.1 s; 20 ms for those of 8 N·s and more), 30–50 ms for the 15–30 N pushes, 50–70 ms for 6–10 N."""
-PROFILED_IMPULSE_TOLERANCE = 0.12
-"""Shortfall: the size error reached by a released impulse instead of issue 9's 10 %: measured
-4.9–9.9 %, but 11.6 % for mixed_sequence's 5 N·s (the filter overshoots the momentum)."""
+PROFILED_IMPULSE_TOLERANCE = 0.10
+"""Issue 9's size target for a released impulse, met: measured 3.4–8.5 % (4.9–11.6 % before the
+height fit was an instrumental-variables one, its lower heights drawing other gains)."""
 PROFILED_RUNNING_IMPULSE_TOLERANCE = 0.30
 """Shortfall: run_analysis scores an impulse 50 ms after it ended, while it still runs (it is
 released 90–100 ms after it ended): its size max(force × 0.1 s, impulse so far) is then 20–28 % too
 large."""
-PROFILED_IMPULSE_HEIGHT_ERROR = 0.32
+PROFILED_IMPULSE_HEIGHT_ERROR = 0.08
 """Shortfall: a released impulse's height error (m) reached instead of HEIGHT_TOLERANCE: measured
-21–31 cm (the generalized observer's τ_ext is not filtered like the force it is fitted to)."""
+0.8–7.2 cm (observer._HeightFit; a least-squares fit to the filter's force, which outlasts the
+push, was 21–31 cm off)."""
 
 
 def _profiled_bag_checks(bag: str, run: ClosedLoopRun, episodes: list[PushEpisode]) -> None:
@@ -665,7 +708,7 @@ def test_profiled_constant_pushes_meet_the_targets(
     """
     Under the realistic profile a constant push of the shipped bags is sized within 5 % and placed.
 
-    Within 5 cm (issue 9's targets; measured at most 3.7 % and 3.1 cm).
+    Within 5 cm (issue 9's targets; measured at most 3.6 % and 3.6 cm).
     """
     bag, run, episodes = profiled_bag
     _profiled_bag_checks(bag, run, episodes)
@@ -702,8 +745,8 @@ def test_profiled_impulses(profiled_bag: tuple[str, ClosedLoopRun, list[PushEpis
     """
     Every impulse is released as an impulse and kept.
 
-    Sized within PROFILED_IMPULSE_TOLERANCE (12 %, issue 9's target is 10 %) at a height within
-    PROFILED_IMPULSE_HEIGHT_ERROR (32 cm, the target is 5 cm); 50 ms after it ended (run_analysis's
+    Sized within PROFILED_IMPULSE_TOLERANCE (issue 9's 10 %) at a height within
+    PROFILED_IMPULSE_HEIGHT_ERROR (8 cm, the target is 5 cm); 50 ms after it ended (run_analysis's
     score) its size is within PROFILED_RUNNING_IMPULSE_TOLERANCE (30 %).
     """
     bag, run, episodes = profiled_bag

@@ -32,7 +32,7 @@ the realistic profile), so while the push may still be an impulse the fit is by 
 variables, the instrument the filter's rate of S through the lag (low noise; alone as F it lags
 τ_ext, with the same bias).  A constant push, at a steady force, is fitted by least squares on
 that instrument (its estimate varies less), as is one whose instrument is weak
-(IV_MIN_CORRELATION).  With exact readings the two forces are one.  While no push runs, the
+(IV_MIN_STRENGTH).  With exact readings the two forces are one.  While no push runs, the
 residuals' offsets (sensor bias, model error) and the force's rms are learnt (``tare_time``);
 the offsets are subtracted, and the thresholds rise with the rms (``onset_sigmas``).
 Pushes are classified with onset/release hysteresis: one that ends within
@@ -273,11 +273,14 @@ def _affine(jac: np.ndarray, rotation: np.ndarray, seg: _Segment,
         pin.skew(rotation @ seg.origin) @ force) - seg.low * b, b
 
 
-IV_MIN_CORRELATION = 0.7
-"""Least correlation Σ b(Z)·b(F) / √(Σ|b(Z)|² Σ|b(F)|²) of the instrument with the force for the
-instrumental-variables height, weaker instruments making it wild: the sagittal pushes under the
-realistic profile reach 0.74 to 0.97 by their release, the onsets of noise and of the rebound
-after an impulse −0.9 to 0.65."""
+IV_MIN_STRENGTH = 10.0
+"""Least strength n ρ² / (1 − ρ²) of the instrument for the instrumental-variables height (the
+usual rule of thumb against weak instruments: a first-stage F of 10), ρ = Σ b(Z)·b(F) /
+√(Σ|b(Z)|² Σ|b(F)|²) the correlation of the instrument with the force over the n samples; weaker
+ones make the height wild.  Measured under the realistic profile, by the release: the sagittal
+impulses 23–118 (ρ 0.77–0.93 over 15–17 samples), the onsets of noise and of the rebound after
+an impulse at most 4.8 (ρ −0.69 to 0.53 over 2–14 samples), the 3-D model's 30 N impulses
+73–131 (ρ 0.59–0.70, but over 133–139 samples at 1 kHz)."""
 
 
 class _HeightFit:
@@ -286,8 +289,8 @@ class _HeightFit:
 
     On each body J_pᵀ F = a(F) + b(F) h; with instrument forces Z_k the instrumental-variables
     height is Σ b(Z)·(τ − a(F)) / Σ b(Z)·b(F), clamped to the body, on the body of least
-    residual Σ |τ − a(F) − b(F) h|²: five sums per body.  The least-squares one is that with Z
-    for F.
+    residual of least squares on Z, Σ |τ − a(Z) − b(Z) h|² (that on F would be biased the
+    same way): five sums per body.  The least-squares height is that with Z for F.
     """
 
     def __init__(self, robot: ContactRobot) -> None:
@@ -299,6 +302,7 @@ class _HeightFit:
     def reset(self) -> None:
         """Forget the samples."""
         self._sums = np.zeros((2, len(self._segments), 5))  # instrumental, least squares
+        self._samples = np.zeros(len(self._segments))
 
     def add(self, q: np.ndarray, force: np.ndarray, instrument: np.ndarray,
             tau_ext: np.ndarray) -> None:
@@ -320,20 +324,23 @@ class _HeightFit:
             if np.all(np.isfinite(
                     sums)):  # a sample too large to square tells nothing about the height
                 self._sums[:, i] += sums
+                self._samples[i] += 1
 
     def height(self, instrumental: bool) -> float | None:
         """
         Return the best height over the samples so far; None when they carry no information.
 
-        By instrumental variables, on a body where the instrument's b correlates with the force's
-        by IV_MIN_CORRELATION at least, else by least squares.
+        By instrumental variables on a body where the instrument is strong (IV_MIN_STRENGTH),
+        else by least squares.
         """
         best, best_residual = None, math.inf
         for i, seg in enumerate(self._segments):
             zb, _, bb = self._sums[0, i, :3]
-            zz = self._sums[1, i, 2]
-            strong = instrumental and zb >= IV_MIN_CORRELATION * math.sqrt(zz * bb)
-            zb, ze, bb, be, ee = self._sums[0 if strong else 1, i]
+            square = zb * zb / max(self._sums[1, i, 2] * bb, 1e-300)  # ρ²
+            strong = instrumental and zb > 0 and self._samples[i] * square >= IV_MIN_STRENGTH * (
+                1.0 - square)
+            zb, ze = self._sums[0 if strong else 1, i, :2]
+            bb, be, ee = self._sums[1, i, 2:]
             if bb <= 1e-12 or abs(zb) <= 1e-12:
                 continue
             h = min(max(ze / zb, seg.low), seg.high)
