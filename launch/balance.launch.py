@@ -85,8 +85,7 @@ def generate_launch_description() -> LaunchDescription:
                               description='run bag directory'),
         _node('simulator', {
             **robot, 'min_push_publishers':
-            ParameterValue(PythonExpression(["1 if '", LaunchConfiguration('bag'), "' else 0"]),
-                           value_type=int)
+            ParameterValue(PythonExpression(['int(', with_bag, ')']), value_type=int)
         }, IfCondition(LaunchConfiguration('simulator'))),
         _node('push_estimator', robot),
         _node('gain_scheduler', robot),

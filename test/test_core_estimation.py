@@ -51,7 +51,6 @@ from balance_ros.core.optimization.statics import Statics
 from balance_ros.core.parameters import node_settings
 from factory import CASES, ModelCase, REPO, robot
 import numpy as np
-import pinocchio as pin
 import pytest
 
 PERIOD, PHYSICS_DT = 0.01, 0.001
@@ -592,15 +591,10 @@ def test_height_fit_is_not_biased_by_the_force_noise(case: ModelCase) -> None:
     (``instrumental=False``): off by over 4 cm (5.4–13.3 cm).
     """
     model = robot(case.name)
-    q = ContactDynamics(model).standing_state().q
+    dynamics = ContactDynamics(model)
+    q = dynamics.standing_state().q
     height = 0.8 * model.head_height()
     point = model.push_point(height)
-    data = model.pin_model.createData()
-    pin.computeJointJacobians(model.pin_model, data, q)
-    jacobian = pin.getJointJacobian(model.pin_model, data, point.joint_id,
-                                    pin.LOCAL_WORLD_ALIGNED)
-    lever = data.oMi[point.joint_id].rotation @ point.local_point
-    point_jacobian = jacobian[:3] - pin.skew(lever) @ jacobian[3:]
     unit = PushWrench(1.0, height, case.push_direction).to_wrench()[0]
     steps = np.arange(20)
     pulse = 50.0 * np.where(steps < 10, 1 - np.exp(-steps / 4), 0.0)
@@ -611,7 +605,7 @@ def test_height_fit_is_not_biased_by_the_force_noise(case: ModelCase) -> None:
     for k, size in enumerate(pulses):
         force, instrument = size * unit, pulses[max(k - 3, 0)] * unit
         reading = force + np.append(rng.normal(0.0, 10.0, 2), 0.0)
-        tau = point_jacobian.T @ force + rng.normal(0.0, 2.0, model.nv)
+        tau = dynamics.push_torque(q, force, point) + rng.normal(0.0, 2.0, model.nv)
         instrumental.add(q, reading, instrument, tau)
         noisy.add(q, reading, reading, tau)
         late.add(q, instrument, instrument, tau)

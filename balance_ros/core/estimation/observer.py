@@ -288,9 +288,10 @@ class _HeightFit:
     Push height over samples, τ_ext,k = J_p(h, q_k)ᵀ F_k + noise, two ways.
 
     On each body J_pᵀ F = a(F) + b(F) h; with instrument forces Z_k the instrumental-variables
-    height is Σ b(Z)·(τ − a(F)) / Σ b(Z)·b(F), clamped to the body, on the body of least
-    residual of least squares on Z, Σ |τ − a(Z) − b(Z) h|² (that on F would be biased the
-    same way): five sums per body.  The least-squares height is that with Z for F.
+    height is Σ b(Z)·(τ − a(F)) / Σ b(Z)·b(F) and the least-squares one
+    Σ b(Z)·(τ − a(Z)) / Σ |b(Z)|², each clamped to the body, on the body of least residual of
+    least squares on Z, Σ |τ − a(Z) − b(Z) h|² (that on F would be biased like its height): six
+    sums per body (Σ |b(F)|² for the instrument's correlation).
     """
 
     def __init__(self, robot: ContactRobot) -> None:
@@ -301,7 +302,8 @@ class _HeightFit:
 
     def reset(self) -> None:
         """Forget the samples."""
-        self._sums = np.zeros((2, len(self._segments), 5))  # instrumental, least squares
+        # Σ b(Z)·b(F), Σ b(Z)·(τ − a(F)), Σ |b(F)|², Σ |b(Z)|², Σ b(Z)·(τ − a(Z)), Σ |τ − a(Z)|²
+        self._sums = np.zeros((len(self._segments), 6))
         self._samples = np.zeros(len(self._segments))
 
     def add(self, q: np.ndarray, force: np.ndarray, instrument: np.ndarray,
@@ -318,12 +320,12 @@ class _HeightFit:
             rotation = self._data.oMi[seg.joint_id].rotation
             a, b = _affine(jac, rotation, seg, force)
             a_z, b_z = _affine(jac, rotation, seg, instrument)
-            err, err_z = tau_ext - a, tau_ext - a_z
-            sums = np.array([[b_z @ b, b_z @ err, b @ b, b @ err, err @ err],
-                             [b_z @ b_z, b_z @ err_z, b_z @ b_z, b_z @ err_z, err_z @ err_z]])
+            err_z = tau_ext - a_z
+            sums = np.array([b_z @ b, b_z @ (tau_ext - a), b @ b, b_z @ b_z, b_z @ err_z,
+                             err_z @ err_z])
             if np.all(np.isfinite(
                     sums)):  # a sample too large to square tells nothing about the height
-                self._sums[:, i] += sums
+                self._sums[i] += sums
                 self._samples[i] += 1
 
     def height(self, instrumental: bool) -> float | None:
@@ -334,17 +336,14 @@ class _HeightFit:
         else by least squares.
         """
         best, best_residual = None, math.inf
-        for i, seg in enumerate(self._segments):
-            zb, _, bb = self._sums[0, i, :3]
-            square = zb * zb / max(self._sums[1, i, 2] * bb, 1e-300)  # ρ²
-            strong = instrumental and zb > 0 and self._samples[i] * square >= IV_MIN_STRENGTH * (
-                1.0 - square)
-            zb, ze = self._sums[0 if strong else 1, i, :2]
-            bb, be, ee = self._sums[1, i, 2:]
-            if bb <= 1e-12 or abs(zb) <= 1e-12:
+        for seg, samples, (zb, ze, bb, zz, zez, eez) in zip(self._segments, self._samples,
+                                                            self._sums):
+            if zz <= 1e-12:
                 continue
-            h = min(max(ze / zb, seg.low), seg.high)
-            residual = ee - 2 * h * be + h * h * bb
+            square = zb * zb / max(zz * bb, 1e-300)  # ρ²
+            strong = instrumental and zb > 0 and samples * square >= IV_MIN_STRENGTH * (1 - square)
+            h = min(max(ze / zb if strong else zez / zz, seg.low), seg.high)
+            residual = eez - 2 * h * zez + h * h * zz
             if residual < best_residual:
                 best, best_residual = h, residual
         return best
