@@ -22,7 +22,9 @@ Prints (or with --json gives as one object):
     model's three, another model's demo bag) on its optimised tables, and ``estimator_realistic``
     the same under config/profiles/realistic.yaml (the estimator set for its sensors; the
     sagittal model on the tables made for its actuation delay, gain_tables/sagittal_delay1_*,
-    another model on its own tables, there being none made for the delay).
+    another model on its own tables, there being none made for the delay); beside the worst
+    detection delay, the longest of the pushes' detection bounds (the soonest any detector on the
+    estimator's readings could see each: core/estimation/detectability.py).
 
     python benchmarks/loop.py [--json] [--quick] [--model sagittal|lateral|3d] [--estimator-only]
 
@@ -45,13 +47,15 @@ import tempfile
 import time
 
 from balance_ros.core.errors import BalanceError
+from balance_ros.core.estimation.detectability import DetectionBound
 from balance_ros.core.io.run_analysis import RunSummary
 from balance_ros.core.model.contact_robot import load_robot
-from balance_ros.core.model.push import PushKind
+from balance_ros.core.model.push import direction_vector, PushKind
 from balance_ros.nodes.signals import STACK_SIGNAL
 from balance_ros.nodes.suite import DEFAULT_NODES
 from balance_ros.tools.demo import (
-    DEFAULT_MODEL, demo_bag, model_file, REPO, run_scenario, scenario_bags, shipped_tables,
+    DEFAULT_MODEL, demo_bag, estimator_settings, model_file, REPO, run_scenario, scenario_bags,
+    shipped_tables,
 )
 
 TARGETS = {
@@ -86,8 +90,13 @@ def _worst(values: list[float]) -> float:
     return max(finite) if finite else math.nan
 
 
-def estimator_accuracy(summary: RunSummary) -> dict[str, float]:
-    """Worst errors of the estimator over a run's pushes."""
+def estimator_accuracy(summary: RunSummary, bound: DetectionBound) -> dict[str, float]:
+    """
+    Worst errors of the estimator over a run's pushes.
+
+    Beside them the longest of the pushes' detection bounds (``detectability``: the soonest any
+    detector on the estimator's readings could see each).
+    """
     constant = [e for e in summary.episodes if not e.impulsive]
     impulses = [e for e in summary.episodes if e.impulsive]
     return {
@@ -99,6 +108,10 @@ def estimator_accuracy(summary: RunSummary) -> dict[str, float]:
         'direction_error_deg_small': math.degrees(_worst([
             e.direction_error for e in summary.episodes if e.force <= DIRECTION_FORCE])),
         'detection_delay_ms': 1000 * _worst([e.detection_delay for e in summary.episodes]),
+        'detection_bound_ms': 1000 * _worst([
+            bound.earliest_detection(e.force * direction_vector(e.true_direction),
+                                     e.end - e.start if e.impulsive else math.inf)
+            for e in summary.episodes]),
         'pushes': len(summary.episodes),
         'fell': summary.fell,
     }
@@ -246,17 +259,21 @@ def run(quick: bool, workdir: Path, model: str = DEFAULT_MODEL,
     if not estimator_only:
         result |= loop_runs(workdir, model)
     tables, result['realistic_tables'] = realistic_tables(model)
+    robot = load_robot(model_file(model))
+    bounds = {profile: DetectionBound(robot, estimator_settings(model, profile))
+              for profile in (None, REALISTIC)}
     for bag in [demo_bag(model)] if quick else scenario_bags(model):
         print(f'estimator run: {bag.name}', file=sys.stderr)
         _, summary, problems = run_scenario(bag, workdir / bag.name, tail=3.0, timeout=900.0,
                                             model=model)
-        result['estimator'][bag.name] = {**estimator_accuracy(summary), 'problems': problems}
+        result['estimator'][bag.name] = {**estimator_accuracy(summary, bounds[None]),
+                                         'problems': problems}
         print(f'estimator run under the realistic profile: {bag.name}', file=sys.stderr)
         _, summary, problems = run_scenario(bag, workdir / f'{bag.name}_realistic', tail=3.0,
                                             timeout=900.0, model=model, tables=tables,
                                             profile=REALISTIC)
-        result['estimator_realistic'][bag.name] = {**estimator_accuracy(summary),
-                                                   'problems': problems}
+        result['estimator_realistic'][bag.name] = {
+            **estimator_accuracy(summary, bounds[REALISTIC]), 'problems': problems}
     result['targets'] = TARGETS
     return result
 
@@ -316,17 +333,19 @@ def print_table(result: dict[str, object]) -> None:
     if 'realtime_1khz' in result:
         print_loop_tables(result)
     print(f"\n{'estimator':<26}{'pushes':>7}{'const %':>9}{'impulse %':>10}{'height m':>10}"
-          f"{'dir deg':>9}{'(<=20 N)':>9}{'delay ms':>9}  fell")
+          f"{'dir deg':>9}{'(<=20 N)':>9}{'delay ms':>9}{'bound ms':>9}  fell")
     for section, suffix in (('estimator', ''), ('estimator_realistic', ' (R)')):
         for bag, row in result[section].items():
             print(
                 f"{bag + suffix:<26}{row['pushes']:7d}{row['constant_size_error_pct']:9.2f}"
                 f"{row['impulse_error_pct']:10.2f}{row['height_error_m']:10.4f}"
                 f"{row['direction_error_deg']:9.2f}{row['direction_error_deg_small']:9.2f}"
-                f"{row['detection_delay_ms']:9.1f}  "
+                f"{row['detection_delay_ms']:9.1f}{row['detection_bound_ms']:9.1f}  "
                 f"{row['fell']}")
     print('(R): under config/profiles/realistic.yaml, the estimator set for its sensors, '
           f"{result['realistic_tables']}")
+    print("bound: the longest of the pushes' detection bounds, the soonest any detector on the "
+          "estimator's readings could see each (core/estimation/detectability.py)")
     print('\ntargets: ' + ', '.join(f'{k} {v}' for k, v in TARGETS.items()))
 
 

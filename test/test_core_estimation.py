@@ -33,6 +33,7 @@ from balance_ros.core.dynamics.rigid import Dynamics
 from balance_ros.core.dynamics.simulation import Simulation as SimulationEngine
 from balance_ros.core.dynamics.simulation import SimulatorSettings
 from balance_ros.core.errors import ConfigError
+from balance_ros.core.estimation.detectability import DetectionBound
 from balance_ros.core.estimation.observer import (
     _HeightFit, EstimatorSettings, finite_vector, joint_state_arrays, NOISY_FORCE_DRIFT,
     NOISY_IMPULSE_MAX_DURATION, NOISY_OBSERVER_GAIN, PushEstimator, sensor_settings, StampPairer,
@@ -40,7 +41,7 @@ from balance_ros.core.estimation.observer import (
 from balance_ros.core.io.interfaces import ESTIMATE_FIELDS, PushEstimate, PushWrench
 from balance_ros.core.io.run_analysis import direction_difference, push_episodes, PushEpisode
 from balance_ros.core.model.contact_robot import ContactRobot
-from balance_ros.core.model.push import Push, PushKind
+from balance_ros.core.model.push import direction_vector, Push, PushKind
 from balance_ros.core.model.robot import RobotModel
 from balance_ros.core.optimization.config import load_optimize_config
 from balance_ros.core.optimization.constrained_lqr import lqr_gains as manifold_lqr_gains
@@ -646,6 +647,12 @@ def chain() -> tuple[ContactRobot, GainTable, GainTable]:
                     for k in ('impulse', 'constant'))
 
 
+def _profiled_settings(model: ContactRobot, profile: RobotProfile) -> EstimatorSettings:
+    """Return the model's estimator set for ``profile``'s sensors (observer.sensor_settings)."""
+    return sensor_settings(
+        node_settings(EstimatorSettings, 'push_estimator', model, str(model.spec.path)), profile)
+
+
 def _profiled_run(chain: tuple, profile: RobotProfile, bag: str | None,
                   duration: float = 0.0) -> ClosedLoopRun:
     """
@@ -653,9 +660,7 @@ def _profiled_run(chain: tuple, profile: RobotProfile, bag: str | None,
 
     On ``profile``'s robot, the estimator set for its sensors (observer.sensor_settings).
     """
-    model = chain[0]
-    settings = sensor_settings(
-        node_settings(EstimatorSettings, 'push_estimator', model, str(model.spec.path)), profile)
+    settings = _profiled_settings(chain[0], profile)
     if bag is None:
         return run_closed_loop(*chain, (), duration, estimator=settings, profile=profile)
     return replay_bag(*chain, REPO / 'bags' / bag, profile=profile, estimator=settings)
@@ -710,17 +715,24 @@ def test_profiled_constant_pushes_meet_the_targets(
         assert e.size_error < SIZE_TOLERANCE and e.height_error < HEIGHT_TOLERANCE, e
 
 
-def test_profiled_detection_delay(
-        profiled_bag: tuple[str, ClosedLoopRun, list[PushEpisode]]) -> None:
+def test_profiled_detection_delay(profiled_bag: tuple[str, ClosedLoopRun, list[PushEpisode]],
+                                  chain: tuple, undelayed: RobotProfile) -> None:
     """
     Every push is seen within PROFILED_DETECTION_DELAY (70 ms), not issue 9's 20 ms.
 
     The price of filtering the joint readings' noise (exact readings: one 10 ms period). Only
-    impulses of 8 N·s and more are seen within the 20 ms.
+    impulses of 8 N·s and more are seen within the 20 ms.  None is seen sooner than the matched
+    filter's bound allows (detectability.DetectionBound: 12–44 ms for these pushes, measured
+    20–70 ms; 20 ms is out of its reach below 37 N at the 10 ms sampling).
     """
     bag, run, episodes = profiled_bag
     _profiled_bag_checks(bag, run, episodes)
     assert all(e.detection_delay <= PROFILED_DETECTION_DELAY + 1e-9 for e in episodes), episodes
+    bound = DetectionBound(chain[0], _profiled_settings(chain[0], undelayed))
+    for e in episodes:
+        earliest = bound.earliest_detection(e.force * direction_vector(e.true_direction),
+                                            e.end - e.start if e.impulsive else math.inf)
+        assert earliest <= e.detection_delay, (e, earliest)
     strong = [e for e in episodes if e.impulsive and e.true_size >= 8.0]
     assert all(e.detection_delay <= DETECTION_DELAY + 1e-9 for e in strong), strong
 

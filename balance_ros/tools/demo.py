@@ -268,18 +268,26 @@ def wait_until_matched(expected: dict[str, int], nodes: Collection[str], timeout
         rclpy.try_shutdown()
 
 
+def estimator_settings(model: str, profile: Path | None) -> EstimatorSettings:
+    """
+    Return the push estimator's settings for the sensors of a robot profile file.
+
+    As the offline chain sets them (``observer.sensor_settings``; the model's own for the ideal
+    robot, ``profile`` None).
+    """
+    robot = load_robot(model_file(model))
+    exact = node_settings(EstimatorSettings, 'push_estimator', robot, str(robot.spec.path))
+    return exact if profile is None else sensor_settings(exact, load_profile(profile))
+
+
 def estimator_parameters(model: str, profile: Path | None) -> dict[str, object]:
     """
     Return the push estimator's parameters for the sensors.
 
-    Of a robot profile file (those that ``observer.sensor_settings`` changes; none for the ideal
-    robot), as the offline chain sets it.
+    Of a robot profile file: those that ``observer.sensor_settings`` changes (none for the ideal
+    robot).
     """
-    if profile is None:
-        return {}
-    robot = load_robot(model_file(model))
-    exact = node_settings(EstimatorSettings, 'push_estimator', robot, str(robot.spec.path))
-    noisy = sensor_settings(exact, load_profile(profile))
+    exact, noisy = estimator_settings(model, None), estimator_settings(model, profile)
     return {
         f.name: getattr(noisy, f.name)
         for f in fields(noisy) if getattr(noisy, f.name) != getattr(exact, f.name)

@@ -471,6 +471,31 @@ class _LinearFilter:
         self._covariance = 0.5 * (updated + updated.T)
 
 
+def joint_noise(robot: ContactRobot, settings: EstimatorSettings) -> tuple[np.ndarray, np.ndarray]:
+    """Variances (nu,) of each joint's position and velocity reading, as ``settings`` give them."""
+    return tuple(
+        np.where(robot.prismatic, getattr(settings, f'{figure}_prismatic'),
+                 getattr(settings, f'{figure}_revolute'))**2
+        for figure in ('position_noise', 'velocity_noise'))
+
+
+def momentum_reading_noise(robot: ContactRobot, dynamics: ContactDynamics,
+                           variances: tuple[np.ndarray, np.ndarray],
+                           reference: str) -> tuple[np.ndarray, np.ndarray]:
+    """
+    Covariances (3 × 3 each) of the readings m·c(q) and p(q, v) from the joint readings' noise.
+
+    ``variances`` (nu,: position, velocity; :func:`joint_noise`) through the com Jacobian, the base
+    placed on the ``reference`` foot; taken at the upright posture (the robot stands near it).
+    """
+    upright = dynamics.standing_state().q
+    joint_rates = np.column_stack(
+        [dynamics.velocity_on(upright, unit, reference) for unit in np.eye(robot.nu)])
+    com = robot.total_mass * pin.jacobianCenterOfMass(
+        robot.pin_model, robot.pin_model.createData(), upright) @ joint_rates
+    return tuple(com @ np.diag(variance) @ com.T for variance in variances)
+
+
 class _Observers:
     """
     The linear momentum filter.
@@ -486,11 +511,7 @@ class _Observers:
         self._window = settings.wrench_window
         self._gravity = np.array([0.0, 0.0, -robot.total_mass * GRAVITY])
         self._linear = _LinearFilter(settings.force_drift)
-        prismatic = robot.prismatic
-        self._joint_noise = tuple(
-            np.where(prismatic, getattr(settings, f'{figure}_prismatic'),
-                     getattr(settings, f'{figure}_revolute'))**2
-            for figure in ('position_noise', 'velocity_noise'))
+        self._joint_noise = joint_noise(robot, settings)
         self._covariances: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         self.restart()
 
@@ -534,20 +555,10 @@ class _Observers:
         return linear, self._mass(q) @ v, rest
 
     def _reading_noise(self, reference: str) -> tuple[np.ndarray, np.ndarray]:
-        """
-        Covariances (3 × 3 each) of m·c and p from the joint readings' noise.
-
-        The base placed on the ``reference`` foot; taken at the upright posture (the robot stands
-        near it), once per foot.
-        """
+        """Covariances (3 × 3 each) of m·c and p, the base on ``reference`` (computed once)."""
         if reference not in self._covariances:
-            robot, upright = self._robot, self._dynamics.standing_state().q
-            joint_rates = np.column_stack([self._dynamics.velocity_on(upright, unit, reference)
-                                           for unit in np.eye(robot.nu)])
-            com = robot.total_mass * pin.jacobianCenterOfMass(robot.pin_model, self._data,
-                                                              upright) @ joint_rates
-            self._covariances[reference] = tuple(com @ np.diag(noise) @ com.T
-                                                 for noise in self._joint_noise)
+            self._covariances[reference] = momentum_reading_noise(
+                self._robot, self._dynamics, self._joint_noise, reference)
         return self._covariances[reference]
 
     def _jump(self, state: Reconstruction,
