@@ -34,7 +34,7 @@ push_estimator:
     velocity_noise_revolute: 0.0  # std (rad/s) of the noise of a revolute joint's velocity reading (0: exact readings)
     velocity_noise_prismatic: 0.0  # std (m/s) of the noise of a prismatic joint's velocity reading (0: exact readings)
     tare_time: 5.0  # time constant (s) with which the residuals' offset (F/T bias, model error) is learnt while no push runs and subtracted (a plain mean over the first tare_time after a start)
-    onset_sigmas: 4.0  # [dynamic] the onset and release thresholds rise, in proportion, so that a push starts only above this many times the rms of the estimated force while no push runs (its measured noise; 0: off; with exact readings the rms is 0)
+    onset_sigmas: 4.0  # [dynamic] the onset and release thresholds rise, in proportion, so that a push starts only above this many times the rms of the estimated force's fast part (faster than 0.5 s) while no push runs (its measured noise; 0: off; with exact readings the rms is 0)
     onset_threshold: 5.0  # [dynamic] estimated push force (N) at which a push starts
     release_threshold: 2.5  # [dynamic] estimated push force (N) below which a push ends (at most onset_threshold)
     impulse_max_duration: 0.15  # [dynamic] a push that ends within this time (s) of its onset is an impulse, a longer one is constant

@@ -13,12 +13,16 @@ from balance_ros.core.control.closed_loop import FixedGains, Oracle, suite_sched
 from balance_ros.core.control.lqr_tables import upright_lqr_tables
 from balance_ros.core.dynamics.profile import NOMINAL, with_mass_error
 from balance_ros.core.errors import ConfigError
-from balance_ros.core.model.push import IMPULSE_DURATION, Push, PushKind
+from balance_ros.core.estimation.detectability import DetectionBound
+from balance_ros.core.io.run_analysis import PushEpisode, RunSummary
+from balance_ros.core.model.contact_robot import load_robot
+from balance_ros.core.model.push import direction_vector, IMPULSE_DURATION, Push, PushKind
 from balance_ros.core.optimization.benchmark import (
     Bench, benchmark_jobs, case_limits, CLOSED_LOOP, closed_loop_limits, closed_loop_verdict,
     load_bench, mass_error_sweep, PUSH_START, SUITE,
 )
 from balance_ros.tools import report
+from balance_ros.tools.demo import estimator_settings, model_file
 from factory import benchmark_script, REPO
 import numpy as np
 import pytest
@@ -227,18 +231,44 @@ def test_loop_benchmark_runs_on_each_models_tables(capsys: pytest.CaptureFixture
 
 
 def test_loop_benchmark_prints_an_estimator_only_result(capsys: pytest.CaptureFixture) -> None:
-    """Without the loop runs only the estimator table prints, direction errors split at 20 N."""
+    """
+    Without the loop runs only the estimator table prints.
+
+    Direction errors split at 20 N, the detection bound beside the delay.
+    """
     cli = benchmark_script('loop')
     row = {'constant_size_error_pct': 1.5, 'impulse_error_pct': 2.5, 'height_error_m': 0.08,
            'direction_error_deg': 18.5, 'direction_error_deg_small': 1.0,
-           'detection_delay_ms': 41.0, 'pushes': 5, 'fell': False}
+           'detection_delay_ms': 41.0, 'detection_bound_ms': 26.6, 'pushes': 5, 'fell': False}
     cli.print_table({'model': '3d', 'estimator': {'3d_mixed_sequence': row},
                      'estimator_realistic': {}, 'realistic_tables': 'its tables'})
     out = capsys.readouterr().out
     assert 'round trip' not in out and out.startswith('model: 3d')
     line = next(line for line in out.splitlines() if line.startswith('3d_mixed_sequence'))
     assert line.split() == ['3d_mixed_sequence', '5', '1.50', '2.50', '0.0800', '18.50', '1.00',
-                            '41.0', 'False']
+                            '41.0', '26.6', 'False']
+
+
+def test_loop_benchmark_bounds_each_push_by_its_own_force_and_length() -> None:
+    """
+    The estimator row's bound is the longest of its pushes' bounds.
+
+    A constant 10 N push (unending) and a 3 N·s impulse (30 N for 0.1 s), under the realistic
+    profile's sensors; 0 with exact readings.
+    """
+    cli = benchmark_script('loop')
+    episodes = [PushEpisode(1.0, 5.0, False, 10.0, 1.49, 10.0, 1.49, 0.05, 0.0, 0.0),
+                PushEpisode(7.0, 7.1, True, 3.0, 1.49, 3.0, 1.49, 0.03, math.pi, math.pi)]
+    summary = RunSummary(8.0, False, '', {}, {}, episodes, {}, [])
+    model = load_robot(model_file('sagittal'))
+    bound = DetectionBound(model, estimator_settings('sagittal', cli.REALISTIC))
+    expected = max(bound.earliest_detection(10.0 * direction_vector(0.0)),
+                   bound.earliest_detection(30.0 * direction_vector(math.pi), 0.1))
+    row = cli.estimator_accuracy(summary, bound)
+    assert row['detection_bound_ms'] == pytest.approx(1000 * expected)
+    assert 20 < row['detection_bound_ms'] < row['detection_delay_ms'] == pytest.approx(50)
+    exact = DetectionBound(model, estimator_settings('sagittal', None))
+    assert cli.estimator_accuracy(summary, exact)['detection_bound_ms'] == 0.0
 
 
 def test_report_mass_sweep_options_are_checked(tmp_path: Path,

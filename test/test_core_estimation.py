@@ -784,6 +784,26 @@ def test_profiled_quiet_robot_gives_no_push(chain: tuple, realistic: RobotProfil
     assert not np.any(delayed.estimates[:, ESTIMATE_FIELDS.index('kind')]), 'a false push'
 
 
+def test_profiled_estimator_stays_awake_after_a_tared_push(realistic: RobotProfile) -> None:
+    """
+    Under the whole realistic profile, on the delay tables, every push of constant_series is seen.
+
+    Its 6 N push is taken for impulses, then tared away while it lasts; the noise rms that scales
+    the thresholds is learnt from the force's fast part (observer.NOISE_HIGHPASS), so the 10, 15
+    and 20 N pushes after it are seen (after 110, 60 and 40 ms; sized 8.0, 14.1 and 20.0 N).  With
+    the whole force's rms the tared push raised the thresholds and all three were missed.  (The
+    robot falls 1.6 s into the 20 N push: the delay tables' constant entries from the state the
+    running gains leave.)
+    """
+    model = robot('sagittal')
+    chain = (model, *(load_table(REPO / 'gain_tables' / f'sagittal_delay1_{k}.json', model)
+                      for k in ('impulse', 'constant')))
+    run = _profiled_run(chain, realistic, 'constant_series')
+    episodes = push_episodes(run.record(model.joint_names))
+    assert [e.true_size for e in episodes] == pytest.approx([6.0, 10.0, 15.0, 20.0])
+    assert all(e.detection_delay < 0.2 for e in episodes), episodes
+
+
 def test_the_profile_fails_the_nominal_estimator(chain: tuple, undelayed: RobotProfile) -> None:
     """
     The check can fail: the estimator set for exact readings sees pushes in the noise.

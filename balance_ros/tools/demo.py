@@ -423,7 +423,8 @@ def print_summary(summary: RunSummary, robot: ContactRobot, tables: str, bag: Pa
             f'{100 * e.size_error:6.1f}% {e.true_height:7.3f} {e.estimated_height:7.3f} '
             f'{round(math.degrees(e.true_direction), 1) + 0.0:7.1f}° '
             f'{math.degrees(e.direction_error):6.1f}° '
-            f'{1000 * e.detection_delay:6.1f}ms')
+            + ('  missed' if math.isinf(e.detection_delay) else
+               f'{1000 * e.detection_delay:6.1f}ms'))
     if summary.loop:
         print('\ncontrol loop (from the simulator): ' +
               ', '.join(f'{k} {v:.3g}' for k, v in summary.loop.items()))

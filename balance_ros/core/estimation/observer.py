@@ -33,8 +33,9 @@ variables, the instrument the filter's rate of S through the lag (low noise; alo
 τ_ext, with the same bias).  A constant push, at a steady force, is fitted by least squares on
 that instrument (its estimate varies less), as is one whose instrument is weak
 (IV_MIN_STRENGTH).  With exact readings the two forces are one.  While no push runs, the
-residuals' offsets (sensor bias, model error) and the force's rms are learnt (``tare_time``);
-the offsets are subtracted, and the thresholds rise with the rms (``onset_sigmas``).
+residuals' offsets (sensor bias, model error) and the rms of the force's fast part (NOISE_HIGHPASS)
+are learnt (``tare_time``); the offsets are subtracted, and the thresholds rise with the rms
+(``onset_sigmas``).
 Pushes are classified with onset/release hysteresis: one that ends within
 ``impulse_max_duration`` of its onset is an impulse, sized by its integrated impulse; a longer
 one is a constant push, sized by its current force.  The direction is that of the horizontal
@@ -79,6 +80,13 @@ STAMP_RESOLUTION = 1e-9
 the stamps never decides whether a push lasted exactly ``impulse_max_duration``."""
 WRENCH_SIZE = 6
 """A foot wrench: force (3) then moment (3), in the foot's sensor frame."""
+NOISE_HIGHPASS = 0.5
+"""Time constant (s) of the slow part of the tared force, which the noise rms leaves out.  A push
+held below the onset, or missed and being tared away, is slower; the filtered force's noise is
+faster (at rest under the realistic profile its rms is 1.04 N either way).  With the whole force's
+rms, a weak push released as an impulse and then tared away raised it to several N, and the
+thresholds with it: in the delayed realistic run of constant_series the 10, 15 and 20 N pushes
+after the 6 N one were never seen."""
 
 
 @dataclass(frozen=True)
@@ -115,8 +123,9 @@ class EstimatorSettings(RobotSettings):
     onset_sigmas: float = setting(
         4.0,
         'the onset and release thresholds rise, in proportion, so that a push starts only above '
-        'this many times the rms of the estimated force while no push runs (its measured noise; '
-        '0: off; with exact readings the rms is 0)', NON_NEGATIVE, dynamic=True)
+        "this many times the rms of the estimated force's fast part (faster than "
+        f'{NOISE_HIGHPASS} s) while no push runs (its measured noise; 0: off; with exact '
+        'readings the rms is 0)', NON_NEGATIVE, dynamic=True)
     onset_threshold: float = setting(5.0, 'estimated push force (N) at which a push starts',
                                      POSITIVE, dynamic=True)
     release_threshold: float = setting(
@@ -679,7 +688,9 @@ class PushEstimator:
         self._force_offset = _Offset(settings.tare_time, 3)
         self._torque_offset = _Offset(settings.tare_time, model.nv)
         self._noise = _Offset(settings.tare_time, 1)
-        """Mean square of the tared horizontal force while no push runs (N²)."""
+        """Mean square of the tared horizontal force's fast part while no push runs (N²)."""
+        self._slow_force = _Offset(NOISE_HIGHPASS, 3)
+        """The tared force's slow part while no push runs (N, world; 3,)."""
         self.state: Reconstruction | None = None
         """The full state of the last sample used."""
         self._stamp: float | None = None
@@ -745,7 +756,9 @@ class PushEstimator:
         if self._onset is None:
             self._force_offset.learn(obs.push_force, dt)
             self._torque_offset.learn(obs.tau_ext, dt)
-            self._noise.learn(np.array([force * force]), dt)
+            fast = force_vector[:2] - self._slow_force.value[:2]
+            self._noise.learn(np.array([fast @ fast]), dt)
+            self._slow_force.learn(force_vector, dt)
             kept = self._last_impulse
             if kept is None:
                 return PushEstimate(stamp, None, 0.0, self._height, self._direction, 0.0, 0.0, 0.0)

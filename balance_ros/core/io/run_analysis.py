@@ -186,31 +186,40 @@ def _episode_bounds(run: RunRecord, active: np.ndarray) -> list[tuple[int, int]]
     return bounds
 
 
-def push_episodes(run: RunRecord) -> list[PushEpisode]:
+def push_episodes(run: RunRecord, until: float = math.inf) -> list[PushEpisode]:
     """
     Split the true push into episodes and score the estimate on each.
 
     Impulses (shorter than 1.5 × the 0.1 s impulse) compare the N·s the estimator reports
     SETTLED_AFTER_END after the push ended; constant pushes compare the mean estimated force and
     height from SETTLED_AFTER_ONSET after onset to the end.  The detection delay is the time from
-    the true onset to the first estimate reporting a running push (force > 0).
+    the true onset to the first estimate reporting a running push (force > 0).  Only estimates
+    before the next push's onset count for a push, and for an impulse only one of an impulse
+    detected since its onset: a push the estimator missed has an infinite delay (and an impulse
+    no estimated size), not the delay to the next push's detection or the held size of the one
+    before.  For a push that began before ``until`` (s; the robot's fall) only the estimates
+    before it count: what the estimator reads of a falling robot says nothing of the push.
     """
     active = run.push_size > DETECTION_FORCE
     episodes = []
     kind = run.estimate_field('kind') if run.estimate.size else np.zeros(0)
-    for begin, finish in _episode_bounds(run, active):
+    bounds = _episode_bounds(run, active)
+    onsets = [run.push_time[begin] for begin, _ in bounds[1:]] + [math.inf]
+    for (begin, finish), next_onset in zip(bounds, onsets):
         start, end = run.push_time[begin], run.push_time[min(finish, len(run.push_time) - 1)]
+        limit = min(next_onset, until) if start < until else next_onset
         dt = np.diff(run.push_time[begin:finish + 1]).mean() if finish - begin > 1 else 0.0
         impulsive = bool(end - start <= 1.5 * IMPULSE_DURATION)
         force = run.push_force[begin:finish]
         height = float(np.median(run.push_height[begin:finish]))
-        detected = np.flatnonzero((run.estimate_time >= start) & (kind > 0)
-                                  & (run.estimate_field('force') > 0))
+        own = (run.estimate_time >= start) & (run.estimate_time < limit)
+        detected = np.flatnonzero(own & (kind > 0) & (run.estimate_field('force') > 0))
         delay = float(run.estimate_time[detected[0]] - start) if detected.size else math.inf
         if impulsive:
             true_size = float(np.linalg.norm(np.sum(force, axis=0)) * dt)
-            after = np.flatnonzero((run.estimate_time >= end + SETTLED_AFTER_END - 1e-9)
-                                   & (kind == 1))
+            detected_onset = run.estimate_time - run.estimate_field('elapsed')
+            after = np.flatnonzero(own & (run.estimate_time >= end + SETTLED_AFTER_END - 1e-9)
+                                   & (kind == 1) & (detected_onset >= start - 1e-9))
             row = run.estimate[after[0]] if after.size else None
             est_size = float(
                 row[interfaces.ESTIMATE_FIELDS.index('size')]) if row is not None else math.nan
@@ -220,7 +229,8 @@ def push_episodes(run: RunRecord) -> list[PushEpisode]:
                 'direction')]) if row is not None else math.nan
         else:
             true_size = float(np.mean(np.linalg.norm(force, axis=1)))
-            window = (run.estimate_time >= start + SETTLED_AFTER_ONSET) & (run.estimate_time < end)
+            window = ((run.estimate_time >= start + SETTLED_AFTER_ONSET)
+                      & (run.estimate_time < min(end, limit)))
             est_size = float(np.mean(
                 run.estimate_field('force')[window])) if window.any() else math.nan
             est_height = float(np.mean(
@@ -284,15 +294,20 @@ def summarize(run: RunRecord, model: ContactRobot) -> RunSummary:
     lower, upper = model.position_lower[order], model.position_upper[order]
     finite = np.all(np.isfinite(run.positions)) and np.all(np.isfinite(run.velocities))
     outside = (run.positions <= lower) | (run.positions >= upper)
-    reason = ''
+    reason, fall = '', math.inf
     if not finite:
-        reason = 'non-finite joint state'
+        bad = ~(np.all(np.isfinite(run.positions), axis=1)
+                & np.all(np.isfinite(run.velocities), axis=1))
+        reason, fall = 'non-finite joint state', float(run.state_time[np.argmax(bad)])
     elif outside.any():
         i, j = np.argwhere(outside)[0]
         reason = f'joint {run.joints[j]} left its limits at t={run.state_time[i]:.2f} s'
+        fall = float(run.state_time[i])
     for stamp, _, message, _ in run.diagnostics:
-        if message.startswith('fell:') and not reason:
-            reason = f'{message} (t={stamp:.2f} s)'
+        if message.startswith('fell:'):
+            if not reason:
+                reason = f'{message} (t={stamp:.2f} s)'
+            fall = min(fall, float(stamp))
     loop: dict[str, float] = {}
     for _, name, _, values in run.diagnostics:
         if name == 'simulator/loop' and values:
@@ -305,7 +320,7 @@ def summarize(run: RunRecord, model: ContactRobot) -> RunSummary:
         }, peak_torques={
             j: float(np.nanmax(np.abs(run.efforts[:, k])))
             for k, j in enumerate(run.joints)
-        }, episodes=push_episodes(run), loop=loop, lift_offs=lift_offs(run),
+        }, episodes=push_episodes(run, fall), loop=loop, lift_offs=lift_offs(run),
     )
 
 
