@@ -36,9 +36,11 @@ from balance_ros.core.errors import ConfigError
 from balance_ros.core.estimation.detectability import DetectionBound
 from balance_ros.core.estimation.observer import (
     _HeightFit, EstimatorSettings, finite_vector, joint_state_arrays, NOISY_FORCE_DRIFT,
-    NOISY_IMPULSE_MAX_DURATION, NOISY_OBSERVER_GAIN, PushEstimator, sensor_settings, StampPairer,
+    NOISY_IMPULSE_MAX_DURATION, NOISY_OBSERVER_GAIN, NOISY_RELEASE_DWELL, PushEstimator,
+    sensor_settings, StampPairer,
 )
-from balance_ros.core.io.interfaces import ESTIMATE_FIELDS, PushEstimate, PushWrench
+from balance_ros.core.io.interfaces import ESTIMATE_FIELDS, KIND_CODES, PushEstimate, PushWrench
+from balance_ros.core.io.recording import PushRequest
 from balance_ros.core.io.run_analysis import direction_difference, push_episodes, PushEpisode
 from balance_ros.core.model.contact_robot import ContactRobot
 from balance_ros.core.model.push import direction_vector, Push, PushKind
@@ -707,7 +709,7 @@ def test_profiled_constant_pushes_meet_the_targets(
     """
     Under the realistic profile a constant push of the shipped bags is sized within 5 % and placed.
 
-    Within 5 cm (issue 9's targets; measured at most 3.6 % and 3.6 cm).
+    Within 5 cm (issue 9's targets; measured at most 2.8 % and 4.8 cm).
     """
     bag, run, episodes = profiled_bag
     _profiled_bag_checks(bag, run, episodes)
@@ -804,6 +806,52 @@ def test_profiled_estimator_stays_awake_after_a_tared_push(realistic: RobotProfi
     assert all(e.detection_delay < 0.2 for e in episodes), episodes
 
 
+def test_a_constant_push_ends_after_the_release_dwell(chain: tuple) -> None:
+    """
+    Exact readings: a 20 N push of 1 s is released ``release_dwell`` later than at once.
+
+    Constant until then, nothing after.
+    """
+    model = chain[0]
+    exact = node_settings(EstimatorSettings, 'push_estimator', model, str(model.spec.path))
+    head = model.head_height()
+    requests = (PushRequest.of(int(1e9), PushWrench(20.0, head, 0.0)),
+                PushRequest.of(int(2e9), PushWrench(0.0, 0.0, 0.0)))
+    last = []
+    for dwell in (0.0, 0.1):
+        run = run_closed_loop(*chain, requests, 3.0,
+                              estimator=replace(exact, release_dwell=dwell))
+        kind = run.estimates[:, ESTIMATE_FIELDS.index('kind')]
+        constant = np.flatnonzero(kind == KIND_CODES[PushKind.CONSTANT])
+        assert run.time[constant[0]] < 1.2 and np.all(kind[constant[0]:constant[-1] + 1] == 2)
+        assert not np.any(kind[constant[-1] + 1:])
+        last.append(run.time[constant[-1]])
+    assert 2.0 <= last[0] < 2.05
+    assert last[1] - last[0] == pytest.approx(0.1, abs=1e-6)
+
+
+def test_profiled_weak_constant_push_stays_one_push(realistic: RobotProfile) -> None:
+    """
+    Under the whole realistic profile, on the delay tables, a 5 N push backward is one push.
+
+    Constant from 0.26 s after its onset to the end of the run (the robot recovers).  Released at
+    once (``release_dwell`` 0), a dip of its force below the release ended it 0.5 s in, and the
+    rest was taken for an impulse, whose gains did not settle the robot.
+    """
+    model = robot('sagittal')
+    chain = (model, *(load_table(REPO / 'gain_tables' / f'sagittal_delay1_{k}.json', model)
+                      for k in ('impulse', 'constant')))
+    requests = (PushRequest.of(int(1e9), PushWrench(5.0, model.head_height(), math.pi)),)
+    settings = _profiled_settings(model, realistic)
+    for dwell, recovers in ((NOISY_RELEASE_DWELL, True), (0.0, False)):
+        run = run_closed_loop(*chain, requests, 5.0, profile=realistic,
+                              estimator=replace(settings, release_dwell=dwell))
+        kind = run.estimates[:, ESTIMATE_FIELDS.index('kind')]
+        steady = kind[run.time >= 1.5]
+        assert run.recovered == recovers
+        assert np.all(steady == KIND_CODES[PushKind.CONSTANT]) == recovers, dwell
+
+
 def test_the_profile_fails_the_nominal_estimator(chain: tuple, undelayed: RobotProfile) -> None:
     """
     The check can fail: the estimator set for exact readings sees pushes in the noise.
@@ -837,8 +885,9 @@ def test_sensor_settings_follow_the_profile(undelayed: RobotProfile) -> None:
     base = EstimatorSettings()
     noisy = sensor_settings(base, undelayed)
     assert noisy.velocity_noise_revolute == undelayed.velocity_noise_revolute
-    assert (noisy.observer_gain, noisy.force_drift, noisy.impulse_max_duration) == (
-        NOISY_OBSERVER_GAIN, NOISY_FORCE_DRIFT, NOISY_IMPULSE_MAX_DURATION)
+    assert (noisy.observer_gain, noisy.force_drift, noisy.impulse_max_duration,
+            noisy.release_dwell) == (NOISY_OBSERVER_GAIN, NOISY_FORCE_DRIFT,
+                                     NOISY_IMPULSE_MAX_DURATION, NOISY_RELEASE_DWELL)
     assert noisy.position_noise_revolute == pytest.approx(math.hypot(
         undelayed.position_noise_revolute, undelayed.encoder_resolution_revolute / math.sqrt(12)))
     assert sensor_settings(base, NOMINAL) is base

@@ -443,6 +443,24 @@ def test_player_starts_once_the_topic_has_min_subscribers(
     peer.wait_until(started, 30.0, 'the player to start with two subscribers', player)
 
 
+def test_an_ended_node_is_unmatched_at_once(peer: Peer,
+                                            launch: Callable[..., subprocess.Popen]) -> None:
+    """
+    A node that ends (SIGINT) leaves no endpoint behind: its peers unmatch it within 5 s.
+
+    Its endpoints are released (common.release_endpoints) though its DDS participant is left to
+    the process's end; were neither, its peers would hold the match for the participant's 20 s
+    lease.
+    """
+    player = launch('push_player', bag=str(REPO / 'bags' / 'impulse_series'))
+    requests = peer.node.create_subscription(WrenchStamped, PUSH_REQUEST, lambda _: None, RELIABLE)
+    peer.wait_until(lambda: requests.get_publisher_count() == 1, 30.0, "the player's writer",
+                    player)
+    player.send_signal(signal.SIGINT)
+    assert player.wait(timeout=30.0) == 0
+    peer.wait_until(lambda: requests.get_publisher_count() == 0, 5.0, 'the writer to go')
+
+
 @pytest.mark.parametrize('topic, type_name, expected', [
     ('/push/other', SUITE_TOPICS[PUSH_REQUEST], 'has no topic /push/request'),
     (PUSH_REQUEST, 'std_msgs/msg/Float64MultiArray', 'topic /push/request'),

@@ -10,4 +10,4 @@ from balance_ros.nodes.launcher import run_executable
 
 if len(sys.argv) < 2:
     raise SystemExit('usage: python -m balance_ros.nodes <executable> [--ros-args ...]')
-sys.exit(run_executable(sys.argv[1], [sys.argv[0], *sys.argv[2:]]))
+run_executable(sys.argv[1], [sys.argv[0], *sys.argv[2:]])

@@ -390,7 +390,9 @@ def run_nodes(make_nodes: Iterable[Callable[[], Node]], argv: list[str] | None =
 
     On one executor until SIGINT/SIGTERM (any number of them, at any time:
     :class:`ShutdownOnSignal`) or a node shuts the context down; then close (``node.close()`` if it
-    has one) and destroy every node, in reverse order, and return 0.
+    has one) and release the endpoints of every node (:func:`release_endpoints`), in reverse order,
+    and return 0.  The nodes themselves, and with them the process's DDS participant, are left
+    to the process's end (the executables end with ``os._exit``: ``launcher.run_executable``).
 
     A BalanceError while building a node (bad parameter, bad file) is printed and returns 2;
     a signal arriving while the nodes are built ends the start quietly.
@@ -433,10 +435,31 @@ def run_nodes(make_nodes: Iterable[Callable[[], Node]], argv: list[str] | None =
             close = getattr(node, 'close', None)
             if close is not None:
                 close()
-            node.destroy_node()
+            release_endpoints(node)
         rclpy.try_shutdown()
         signals.ignore_further()
     return 0
+
+
+def release_endpoints(node: Node) -> None:
+    """
+    Destroy a node's publishers, subscriptions, clients, services, timers and guard conditions.
+
+    Its peers unmatch them at once.  The node itself is not destroyed: destroying a process's last
+    node deletes its DDS participant, and Fast DDS 2.14 (the Jazzy wheels') then waits for any
+    discovery callback in flight by spinning on a lock that callback needs
+    (eProsima/Fast-DDS#6513):
+    when every node of a run shut down at once, a simulator spun so for minutes, at 85 % of a core,
+    deaf to signals (its main thread inside rcl_node_fini).
+    """
+    for entities, destroy in ((node.publishers, node.destroy_publisher),
+                              (node.subscriptions, node.destroy_subscription),
+                              (node.clients, node.destroy_client),
+                              (node.services, node.destroy_service),
+                              (node.timers, node.destroy_timer),
+                              (node.guards, node.destroy_guard_condition)):
+        for entity in list(entities):
+            destroy(entity)
 
 
 class _ClockGuard:

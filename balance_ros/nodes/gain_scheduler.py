@@ -15,7 +15,6 @@ gains is in core.scheduling.
 
 from __future__ import annotations
 
-import sys
 
 from balance_ros.core.control.gain_table import load_table
 from balance_ros.core.control.scheduling import GainScheduler, Schedule, SchedulerSettings
@@ -25,6 +24,7 @@ from balance_ros.core.io.interfaces import PushEstimate
 from balance_ros.nodes.common import (
     Diagnostics, LATCHED, load_model, read_settings, RELIABLE, resolve_path, run, WARN,
 )
+from balance_ros.nodes.launcher import end_process
 from rclpy.node import Node
 from rclpy.time import Time
 from sensor_msgs.msg import JointState
@@ -117,4 +117,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == '__main__':
-    sys.exit(main())
+    end_process(main())

@@ -16,7 +16,6 @@ publisher, a clock reset) restarts the observers (reported too).  The math is in
 from __future__ import annotations
 
 import functools
-import sys
 
 from balance_ros.core.errors import BalanceError
 from balance_ros.core.estimation.observer import (
@@ -24,6 +23,7 @@ from balance_ros.core.estimation.observer import (
 )
 from balance_ros.core.io import interfaces
 from balance_ros.nodes.common import Diagnostics, load_model, read_settings, RELIABLE, run, WARN
+from balance_ros.nodes.launcher import end_process
 from geometry_msgs.msg import Vector3, WrenchStamped
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -123,4 +123,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == '__main__':
-    sys.exit(main())
+    end_process(main())

@@ -17,7 +17,6 @@ before 0 or from 2³¹ s on) is ignored ("clock rejected"); a request whose shif
 from __future__ import annotations
 
 from pathlib import Path
-import sys
 import time
 
 from balance_ros.core.errors import ConfigError
@@ -26,6 +25,7 @@ from balance_ros.core.io.recording import (
     load_push_schedule, ns_to_stamp, PlayerSettings, PushPlayback, PushRequest, stamp_to_ns,
 )
 from balance_ros.nodes.common import Diagnostics, read_settings, RELIABLE, resolve_path, run, WARN
+from balance_ros.nodes.launcher import end_process
 from geometry_msgs.msg import WrenchStamped
 import rclpy
 from rclpy.clock import Clock, ClockType
@@ -155,4 +155,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == '__main__':
-    sys.exit(main())
+    end_process(main())

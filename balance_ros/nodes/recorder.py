@@ -19,7 +19,6 @@ from __future__ import annotations
 
 from collections.abc import Callable
 import functools
-import sys
 
 from balance_ros.core.errors import BagError
 from balance_ros.core.io import interfaces
@@ -28,6 +27,7 @@ from balance_ros.core.io.recording import (
     message_class, offered_qos, RecorderSettings, stamp_to_ns, SUITE_QOS,
 )
 from balance_ros.nodes.common import Diagnostics, ERROR, read_settings, run
+from balance_ros.nodes.launcher import end_process
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -163,4 +163,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == '__main__':
-    sys.exit(main())
+    end_process(main())

@@ -39,7 +39,6 @@ from __future__ import annotations
 
 from collections.abc import Callable
 import queue
-import sys
 import threading
 import time
 import traceback
@@ -53,6 +52,7 @@ from balance_ros.core.io import interfaces
 from balance_ros.nodes.common import (
     Diagnostics, ERROR, load_model, OK, read_settings, RELIABLE, resolve_path, run, WARN,
 )
+from balance_ros.nodes.launcher import end_process
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
@@ -435,4 +435,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == '__main__':
-    sys.exit(main())
+    end_process(main())

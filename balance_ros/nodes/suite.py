@@ -19,6 +19,7 @@ import sys
 
 from balance_ros.nodes.common import run_nodes
 from balance_ros.nodes.gain_scheduler import GainSchedulerNode
+from balance_ros.nodes.launcher import end_process
 from balance_ros.nodes.push_estimator import PushEstimatorNode
 from balance_ros.nodes.push_player import PushPlayer
 from balance_ros.nodes.recorder import Recorder
@@ -52,4 +53,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == '__main__':
-    sys.exit(main())
+    end_process(main())

@@ -16,7 +16,6 @@ lockstep simulator waiting on a slow loop is not mistaken for a silent one).
 from __future__ import annotations
 
 import functools
-import sys
 
 from balance_ros.core.control.gain_table import load_table
 from balance_ros.core.control.safety import (
@@ -29,6 +28,7 @@ from balance_ros.nodes.common import (
     Diagnostics, ERROR, load_model, read_settings, RELIABLE, resolve_path, run,
     WARN,
 )
+from balance_ros.nodes.launcher import end_process
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import WrenchStamped
 from rclpy.clock import Clock, ClockType
@@ -116,4 +116,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == '__main__':
-    sys.exit(main())
+    end_process(main())

@@ -38,7 +38,8 @@ are learnt (``tare_time``); the offsets are subtracted, and the thresholds rise 
 (``onset_sigmas``).
 Pushes are classified with onset/release hysteresis: one that ends within
 ``impulse_max_duration`` of its onset is an impulse, sized by its integrated impulse; a longer
-one is a constant push, sized by its current force.  The direction is that of the horizontal
+one is a constant push, sized by its current force, which ends once that force has stayed below
+the release for ``release_dwell``.  The direction is that of the horizontal
 vector that gives the size (0 forward, clockwise from above positive): any direction, ±π/2 for
 the lateral model.
 
@@ -136,6 +137,10 @@ class EstimatorSettings(RobotSettings):
         'a push that ends within this time (s) of its onset is an impulse, a longer one is '
         'constant',
         POSITIVE, dynamic=True)
+    release_dwell: float = setting(
+        0.0,
+        'a constant push ends once its force has stayed below the release threshold this long '
+        "(s): the noise's dips do not end it (0: at once)", NON_NEGATIVE, dynamic=True)
     max_gap: float = setting(
         0.1,
         'longest time (s) between two updates; after a longer gap (or a jump back in time) the '
@@ -174,6 +179,10 @@ NOISY_IMPULSE_MAX_DURATION = 0.25
 threshold 90–100 ms after a 0.1 s impulse ended (under the realistic profile), 0.16–0.18 s after
 its onset was detected; at 0.15 s every impulse of the shipped bags was taken for a constant push
 as it ended, and forgotten."""
+NOISY_RELEASE_DWELL = 0.1
+"""release_dwell (s) for noisy joint readings: under the realistic profile the filtered force of
+a 4–5 N push dips below the 2.5 N release for up to 77–96 ms at a time; at once, such a push was
+ended by a dip and what remained of it taken for an impulse, whose gains were held."""
 
 
 def sensor_settings(settings: EstimatorSettings, profile: RobotProfile) -> EstimatorSettings:
@@ -181,8 +190,8 @@ def sensor_settings(settings: EstimatorSettings, profile: RobotProfile) -> Estim
     Return ``settings`` for the joint readings of a robot profile.
 
     Its encoder noise and quantisation (std √(noise² + resolution²/12)) and velocity noise, and for
-    noisy readings NOISY_OBSERVER_GAIN, NOISY_FORCE_DRIFT and NOISY_IMPULSE_MAX_DURATION. Unchanged
-    for exact readings.
+    noisy readings NOISY_OBSERVER_GAIN, NOISY_FORCE_DRIFT, NOISY_IMPULSE_MAX_DURATION and
+    NOISY_RELEASE_DWELL. Unchanged for exact readings.
     """
     figures = {
         f'{figure}_{kind}': getattr(profile, f'{figure}_{kind}')
@@ -196,7 +205,8 @@ def sensor_settings(settings: EstimatorSettings, profile: RobotProfile) -> Estim
     if not any(figures.values()):
         return settings
     return replace(settings, observer_gain=NOISY_OBSERVER_GAIN, force_drift=NOISY_FORCE_DRIFT,
-                   impulse_max_duration=NOISY_IMPULSE_MAX_DURATION, **figures)
+                   impulse_max_duration=NOISY_IMPULSE_MAX_DURATION,
+                   release_dwell=NOISY_RELEASE_DWELL, **figures)
 
 
 MAX_MAGNITUDE = 1e150
@@ -700,6 +710,7 @@ class PushEstimator:
 
     def _forget_push(self) -> None:
         self._onset: float | None = None
+        self._quiet_since: float | None = None  # since when a constant push has been below release
         self._start_impulse = np.zeros(3)  # impulse integral at the last quiet sample
         self._start_stamp = 0.0  # and its stamp
         self._last_impulse: _Impulse | None = None
@@ -749,10 +760,17 @@ class PushEstimator:
                 self._onset, self._last_impulse = stamp, None
                 self._fit.reset()
         elif force < scale * st.release_threshold:
-            if stamp - self._onset <= st.impulse_max_duration + STAMP_RESOLUTION:
+            impulsive = stamp - self._onset <= st.impulse_max_duration + STAMP_RESOLUTION
+            if self._quiet_since is None:
+                self._quiet_since = stamp
+            if impulsive:
                 size, self._direction = _size_direction(self._push_impulse(stamp))
                 self._last_impulse = _Impulse(self._onset, size, self._height, self._direction)
-            self._onset, self._start_impulse, self._start_stamp = None, obs.impulse, stamp
+            if impulsive or stamp - self._quiet_since >= st.release_dwell - STAMP_RESOLUTION:
+                self._onset, self._start_impulse, self._start_stamp = None, obs.impulse, stamp
+                self._quiet_since = None
+        else:
+            self._quiet_since = None
         if self._onset is None:
             self._force_offset.learn(obs.push_force, dt)
             self._torque_offset.learn(obs.tau_ext, dt)
