@@ -699,8 +699,8 @@ class PushEstimator:
         self._torque_offset = _Offset(settings.tare_time, model.nv)
         self._noise = _Offset(settings.tare_time, 1)
         """Mean square of the tared horizontal force's fast part while no push runs (N²)."""
-        self._slow_force = _Offset(NOISE_HIGHPASS, 3)
-        """The tared force's slow part while no push runs (N, world; 3,)."""
+        self._slow_force = _Offset(NOISE_HIGHPASS, 2)
+        """The tared horizontal force's slow part while no push runs (N, world; 2,)."""
         self.state: Reconstruction | None = None
         """The full state of the last sample used."""
         self._stamp: float | None = None
@@ -774,9 +774,9 @@ class PushEstimator:
         if self._onset is None:
             self._force_offset.learn(obs.push_force, dt)
             self._torque_offset.learn(obs.tau_ext, dt)
-            fast = force_vector[:2] - self._slow_force.value[:2]
+            fast = force_vector[:2] - self._slow_force.value
             self._noise.learn(np.array([fast @ fast]), dt)
-            self._slow_force.learn(force_vector, dt)
+            self._slow_force.learn(force_vector[:2], dt)
             kept = self._last_impulse
             if kept is None:
                 return PushEstimate(stamp, None, 0.0, self._height, self._direction, 0.0, 0.0, 0.0)
