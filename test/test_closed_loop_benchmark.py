@@ -6,23 +6,26 @@ mass-error sweep, and the CLI options that run them.
 """
 from __future__ import annotations
 
+from dataclasses import replace
 import math
 from pathlib import Path
 
 from balance_ros.core.control.closed_loop import FixedGains, Oracle, suite_scheduler, true_estimate
 from balance_ros.core.control.lqr_tables import upright_lqr_tables
-from balance_ros.core.dynamics.profile import NOMINAL, with_mass_error
+from balance_ros.core.control.scheduling import scheduler_sensor_settings, SchedulerSettings
+from balance_ros.core.dynamics.profile import load_profile, NOMINAL, with_mass_error
 from balance_ros.core.errors import ConfigError
 from balance_ros.core.estimation.detectability import DetectionBound
 from balance_ros.core.io.run_analysis import PushEpisode, RunSummary
 from balance_ros.core.model.contact_robot import load_robot
 from balance_ros.core.model.push import direction_vector, IMPULSE_DURATION, Push, PushKind
 from balance_ros.core.optimization.benchmark import (
-    Bench, benchmark_jobs, case_limits, CLOSED_LOOP, closed_loop_limits, closed_loop_verdict,
-    load_bench, mass_error_sweep, PUSH_START, SUITE,
+    Bench, benchmark_jobs, case_limits, CLOSED_LOOP, closed_loop_limits, closed_loop_policy,
+    closed_loop_verdict, load_bench, mass_error_sweep, PUSH_START, SUITE,
 )
+from balance_ros.core.parameters import node_settings
 from balance_ros.tools import report
-from balance_ros.tools.demo import estimator_settings, model_file
+from balance_ros.tools.demo import estimator_settings, model_file, sensor_parameters
 from factory import benchmark_script, REPO
 import numpy as np
 import pytest
@@ -56,14 +59,15 @@ def test_true_estimate_follows_the_push() -> None:
     assert constant.impulse == pytest.approx(120.0)
 
 
-@pytest.mark.parametrize('kind, size', [(PushKind.IMPULSE, 12.0), (PushKind.CONSTANT, 40.0)])
+@pytest.mark.parametrize('kind, size', [(PushKind.IMPULSE, 12.0), (PushKind.IMPULSE, 3.0),
+                                        (PushKind.CONSTANT, 40.0)])
 def test_oracle_is_the_table_lookup_for_the_true_push_from_its_start(
         bench: Bench, kind: PushKind, size: float) -> None:
     """
     Before the period the push starts in.
 
     The no-push gains; from it, for the rest of the run, the gains the table gives for the push
-    itself (the rollout benchmark's 'scheduled').
+    itself (the rollout benchmark's 'scheduled'), a 30 N impulse within the running gate too.
     """
     push = Push(kind, size, bench.head, 0.0, start=PUSH_START)
     period = bench.robot.spec.control_period
@@ -291,3 +295,31 @@ def test_report_mass_sweep_options_are_checked(tmp_path: Path,
     assert '--profile is an option of --mass-sweep' in capsys.readouterr().err
     assert report.main(['--model', 'lateral', '--mass-sweep']) == 2
     assert '--mass-sweep is for the sagittal model' in capsys.readouterr().err
+
+
+def test_noisy_readings_run_the_chain_without_the_running_gate(bench: Bench) -> None:
+    """
+    Under noisy joint readings the scheduler runs with no running gate, offline and over DDS.
+
+    Their filtered force rises over 40-50 ms, so a strong impulse would run on constant gains
+    meanwhile; exact readings keep the model's gate (config/tuning/sagittal.yaml), and the
+    demo sets the scheduler node as the offline chain sets its scheduler.
+    """
+    cli = benchmark_script('loop')
+    realistic = load_profile(cli.REALISTIC)
+    tuned = node_settings(SchedulerSettings, 'gain_scheduler', bench.robot,
+                          str(bench.robot.spec.path))
+    assert tuned.running_constant_force > 0
+    assert scheduler_sensor_settings(tuned, NOMINAL) is tuned
+    assert scheduler_sensor_settings(tuned, realistic) == replace(tuned,
+                                                                  running_constant_force=0.0)
+    assert scheduler_sensor_settings(tuned, replace(NOMINAL, velocity_noise_revolute=0.01)
+                                     ).running_constant_force == 0.0
+    policy = closed_loop_policy(bench, SUITE, Push(PushKind.CONSTANT, 10.0, bench.head),
+                                realistic)
+    assert policy.settings.running_constant_force == 0.0
+    assert closed_loop_policy(bench, SUITE, Push(PushKind.CONSTANT, 10.0, bench.head)
+                              ).settings == tuned
+    assert sensor_parameters('sagittal', cli.REALISTIC)['gain_scheduler'] == {
+        'running_constant_force': 0.0}
+    assert sensor_parameters('sagittal', None) == {'push_estimator': {}, 'gain_scheduler': {}}

@@ -92,6 +92,37 @@ def test_running_push_uses_its_table(sagittal: ContactRobot, tables: dict, kind:
     assert schedule.reason == ('impulse running' if kind is PushKind.IMPULSE else 'constant push')
 
 
+def test_a_weak_running_push_is_served_as_constant_until_its_force_exceeds_the_gate(
+        sagittal: ContactRobot, tables: dict) -> None:
+    """
+    A running push's schedule: the constant table at its force while it stays within the gate.
+
+    From its first force above ``running_constant_force`` to its end the impulse table at its
+    running impulse, even once the force falls back (a released impulse's decaying estimate);
+    the next push starts afresh, and gate 0 gives the impulse table always.
+    """
+    scheduler = _scheduler(sagittal, tables, running_constant_force=30.0)
+    impulse, constant = tables[PushKind.IMPULSE], tables[PushKind.CONSTANT]
+    onset = 1.0
+
+    def running(stamp: float, force: float, start: float = onset) -> Schedule:
+        return scheduler.schedule(_estimate(stamp, PushKind.IMPULSE, max(force * 0.1, 0.2), 1.2,
+                                            math.pi, force=force, elapsed=stamp - start))
+
+    for stamp, force in ((1.01, 22.0), (1.02, 30.0), (1.03, 27.5)):
+        schedule = running(stamp, force)
+        _assert_lookup(schedule, constant, force, 1.2, math.pi)
+        assert schedule.reason == 'push running (not yet classified): constant table at its force'
+    for stamp, force in ((1.04, 30.5), (1.05, 60.0), (1.12, 12.0)):
+        schedule = running(stamp, force)
+        _assert_lookup(schedule, impulse, max(force * 0.1, 0.2), 1.2, math.pi)
+        assert schedule.reason == 'impulse running'
+    _assert_lookup(running(2.01, 12.0, start=2.0), constant, 12.0, 1.2, math.pi)
+    never = _scheduler(sagittal, tables, running_constant_force=0.0)
+    _assert_lookup(never.schedule(_estimate(1.01, PushKind.IMPULSE, 0.2, 1.2, 0.0, force=2.0,
+                                            elapsed=0.01)), impulse, 0.2, 1.2, 0.0)
+
+
 def test_ended_impulse_is_held_then_expires(sagittal: ContactRobot, tables: dict) -> None:
     """
     After an impulse ends (force 0).

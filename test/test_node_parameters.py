@@ -299,9 +299,9 @@ def test_estimator_and_scheduler_apply_their_dynamic_parameters(default_context:
         result = estimator.set_parameters([Parameter('release_threshold', value=9.0)])[0]
         assert not result.successful and 'must be at most onset_threshold (8.0)' in result.reason
         assert estimator._estimator.settings.release_threshold == 2.5
-        assert scheduler.set_parameters([Parameter('running_table',
-                                                   value='constant')])[0].successful
-        assert scheduler._scheduler.settings.running_table == 'constant'
+        assert scheduler.set_parameters([Parameter('running_constant_force',
+                                                   value=25.0)])[0].successful
+        assert scheduler._scheduler.settings.running_constant_force == 25.0
         assert not scheduler.set_parameters([Parameter('impulse_table', value='other.json')
                                              ])[0].successful
     finally:

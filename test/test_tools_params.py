@@ -82,3 +82,55 @@ def test_the_lateral_file_names_its_feet_joints_and_rate(repo_root: Path) -> Non
     assert doc['gain_scheduler']['ros__parameters']['rest_height'] == pytest.approx(1.314)
     assert '/right_foot/wrench:geometry_msgs/msg/WrenchStamped' in doc['recorder'][
         'ros__parameters']['topics']
+
+
+def test_a_tuning_file_sets_its_models_measured_values(repo_root: Path) -> None:
+    """
+    config/tuning/sagittal.yaml's scheduler gate reaches the parameter file and the offline chain.
+
+    A model without a tuning file keeps the settings' defaults.
+    """
+    from balance_ros.core.control.scheduling import SchedulerSettings
+    from balance_ros.core.parameters import node_settings
+    from factory import robot
+
+    tuned = yaml.safe_load((repo_root / 'config' / 'tuning' / 'sagittal.yaml').read_text())
+    gate = tuned['gain_scheduler']['running_constant_force']
+    assert gate > SchedulerSettings().running_constant_force
+    doc = yaml.safe_load((repo_root / 'config' / 'sagittal.yaml').read_text())
+    assert doc['gain_scheduler']['ros__parameters']['running_constant_force'] == gate
+    sagittal = robot('sagittal')
+    assert node_settings(SchedulerSettings, 'gain_scheduler', sagittal,
+                         'm.yaml').running_constant_force == gate
+    assert not (repo_root / 'config' / 'tuning' / 'lateral.yaml').exists()
+    assert node_settings(SchedulerSettings, 'gain_scheduler', robot('lateral'),
+                         'm.yaml').running_constant_force == SchedulerSettings(
+                         ).running_constant_force
+
+
+@pytest.mark.parametrize('text, problem', [
+    ('model: lateral\n', "tunes model 'lateral', not 'sagittal'"),
+    ('gain_scheduler: {}\n', "missing field(s) ['model']"),
+    ('model: sagittal\nplanner: {x: 1}\n', "unknown field(s) ['planner']"),
+    ('model: sagittal\ngain_scheduler: {hold: 1.0}\n',
+     "gain_scheduler: unknown field(s) ['hold']"),
+    ('model: sagittal\ngain_scheduler: {joints: [a]}\n', 'unknown field(s)'),
+    ('model: sagittal\ngain_scheduler: {running_constant_force: forty}\n',
+     "gain_scheduler.running_constant_force: 'forty' is not a float"),
+    ('model: sagittal\ngain_scheduler: {running_constant_force: -1.0}\n',
+     "gain_scheduler: parameter 'running_constant_force' = -1.0: must be a finite number >= 0"),
+    ('model: [sagittal\n', 'not valid YAML'),
+])
+def test_a_bad_tuning_file_is_refused_naming_it(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                text: str, problem: str) -> None:
+    """Another model, unknown nodes or parameters, wrong types, refused values: ConfigError."""
+    from balance_ros.core import parameters
+    from balance_ros.core.errors import ConfigError
+    from factory import robot
+
+    path = tmp_path / 'sagittal.yaml'
+    path.write_text(text)
+    monkeypatch.setattr(parameters, 'tuning_file', lambda _robot: path)
+    with pytest.raises(ConfigError) as raised:
+        parameters.model_values(robot('sagittal'), 'm.yaml')
+    assert str(raised.value).startswith(str(path)) and problem in str(raised.value)

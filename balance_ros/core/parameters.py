@@ -6,21 +6,27 @@ The generated parameter files (``balance-params``: ``config/<model>.yaml``) and 
 suite and the twin run a model the same way: its joints and control period, one wrench topic per
 foot, the simulator's physics step (and the estimator's matching sensor window), the scheduler's
 and controller's tables (``gain_tables/<model>_<kind>.json``) and no-push height (the head), and
-what the recorder records.
+what the recorder records; and the values measured for a model, beyond what its model file
+gives, from its tuning file (``config/tuning/<model>.yaml``, optional).
 """
 
 from __future__ import annotations
 
+import dataclasses
+from pathlib import Path
 from typing import Any, TypeVar
 
 from balance_ros.core.control.safety import ControllerSettings
 from balance_ros.core.control.scheduling import SchedulerSettings
 from balance_ros.core.dynamics.simulation import SimulatorSettings
+from balance_ros.core.errors import ConfigError
 from balance_ros.core.estimation.observer import EstimatorSettings
 from balance_ros.core.io.interfaces import foot_wrench_topic, SUITE_TOPICS, WRENCH_STAMPED
 from balance_ros.core.io.recording import PlayerSettings, RecorderSettings
 from balance_ros.core.model.contact_robot import ContactRobot
 from balance_ros.core.model.push import PushKind
+from balance_ros.core.model.spec import checked_mapping, read_yaml
+from balance_ros.core.settings import RobotSettings
 
 T = TypeVar('T')
 
@@ -49,6 +55,56 @@ def foot_topics(robot: ContactRobot) -> tuple[str, ...]:
     return tuple(foot_wrench_topic(c.name) for c in robot.contacts)
 
 
+TUNING_DIR = 'tuning'
+"""The tuning files' directory, a sibling of the model files' (``config/tuning``)."""
+
+
+def tuning_file(robot: ContactRobot) -> Path:
+    """Return where a model's tuning file is: ``<model file's dir>/../tuning/<model>.yaml``."""
+    return robot.spec.path.parent.parent / TUNING_DIR / f'{robot.name}.yaml'
+
+
+def _same_type(value: Any, default: Any) -> bool:
+    if isinstance(default, float):
+        return isinstance(value, (int, float)) and not isinstance(value, bool)
+    return type(value) is type(default)
+
+
+def model_tuning(robot: ContactRobot) -> dict[str, dict[str, Any]]:
+    """
+    Return the node parameter values measured for a model, by node: its tuning file's.
+
+    Empty without a tuning file.  The file names its ``model`` and, by node, parameters that are
+    not the model file's (``RobotSettings``); ConfigError naming the file for another model, an
+    unknown node or parameter, a value of the wrong type or one its settings refuse.
+    """
+    path = tuning_file(robot)
+    if not path.exists():
+        return {}
+    raw = checked_mapping(read_yaml(path, 'tuning'), str(path), ('model', ), tuple(NODE_SETTINGS))
+    if raw['model'] != robot.name:
+        raise ConfigError(f"{path}: tunes model {raw['model']!r}, not {robot.name!r}")
+    common = {f.name for f in dataclasses.fields(RobotSettings)}
+    tuning = {}
+    for node, values in raw.items():
+        if node == 'model':
+            continue
+        cls = NODE_SETTINGS[node]
+        fields = {f.name: f for f in dataclasses.fields(cls) if f.name not in common}
+        checked_mapping(values, f'{path}: {node}', (), tuple(fields))
+        for name, value in values.items():
+            default = fields[name].default
+            if not _same_type(value, default):
+                raise ConfigError(f'{path}: {node}.{name}: {value!r} is not a '
+                                  f'{type(default).__name__}')
+        try:
+            cls(**values)
+        except ConfigError as exc:
+            raise ConfigError(f'{path}: {node}: {exc}') from exc
+        tuning[node] = dict(values)
+    return tuning
+
+
 def model_values(robot: ContactRobot, model_file: str) -> dict[str, dict[str, Any]]:
     """
     Return the parameter values a model file gives.
@@ -60,7 +116,7 @@ def model_values(robot: ContactRobot, model_file: str) -> dict[str, dict[str, An
     """
     spec = robot.spec
     feet = foot_topics(robot)
-    return {
+    values = {
         COMMON: {'model': model_file, 'joints': robot.joint_names, 'foot_wrench_topics': feet,
                  'control_period': spec.control_period},
         'simulator': {'physics_dt': spec.physics_dt},
@@ -72,6 +128,9 @@ def model_values(robot: ContactRobot, model_file: str) -> dict[str, dict[str, An
         'recorder': {'topics': (*SUITE_TOPICS, *(f'{topic}:{WRENCH_STAMPED}' for topic in feet))},
         'push_player': {},
     }
+    for node, tuned in model_tuning(robot).items():
+        values[node] = {**values[node], **tuned}
+    return values
 
 
 def node_settings(cls: type[T], node: str, robot: ContactRobot, model_file: str,

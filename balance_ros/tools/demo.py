@@ -25,6 +25,7 @@ import sys
 import time
 
 from balance_ros.core.control.lqr_tables import upright_lqr_tables
+from balance_ros.core.control.scheduling import scheduler_sensor_settings, SchedulerSettings
 from balance_ros.core.dynamics.profile import load_profile
 from balance_ros.core.errors import BalanceError, ConfigError
 from balance_ros.core.estimation.observer import EstimatorSettings, sensor_settings
@@ -280,18 +281,22 @@ def estimator_settings(model: str, profile: Path | None) -> EstimatorSettings:
     return exact if profile is None else sensor_settings(exact, load_profile(profile))
 
 
-def estimator_parameters(model: str, profile: Path | None) -> dict[str, object]:
+def sensor_parameters(model: str, profile: Path | None) -> dict[str, dict[str, object]]:
     """
-    Return the push estimator's parameters for the sensors.
+    Return the parameters of the push estimator and gain scheduler for a profile's sensors.
 
-    Of a robot profile file: those that ``observer.sensor_settings`` changes (none for the ideal
-    robot).
+    By node: those that ``observer.sensor_settings`` and ``scheduling.scheduler_sensor_settings``
+    change for a robot profile file (none for the ideal robot).
     """
-    exact, noisy = estimator_settings(model, None), estimator_settings(model, profile)
-    return {
-        f.name: getattr(noisy, f.name)
-        for f in fields(noisy) if getattr(noisy, f.name) != getattr(exact, f.name)
-    }
+    robot = load_robot(model_file(model))
+    changed: dict[str, dict[str, object]] = {}
+    for node, cls, adapt in (('push_estimator', EstimatorSettings, sensor_settings),
+                             ('gain_scheduler', SchedulerSettings, scheduler_sensor_settings)):
+        exact = node_settings(cls, node, robot, str(robot.spec.path))
+        noisy = exact if profile is None else adapt(exact, load_profile(profile))
+        changed[node] = {f.name: getattr(noisy, f.name) for f in fields(noisy)
+                         if getattr(noisy, f.name) != getattr(exact, f.name)}
+    return changed
 
 
 def run_scenario(
@@ -311,8 +316,8 @@ def run_scenario(
     (``BALANCE_ROS_EXECUTOR``); ``container`` names the nodes hosted in one ``suite`` process (the
     player always runs alone); ``cpu``, if given, receives each process's CPU seconds at the end of
     the scenario; ``profile`` is the simulator's robot profile file (none: the ideal robot), for
-    whose sensors the estimator is set (:func:`estimator_parameters`); ``real_time_factor`` the
-    realtime simulator's pace (sim seconds per wall second).
+    whose sensors the estimator and scheduler are set (:func:`sensor_parameters`);
+    ``real_time_factor`` the realtime simulator's pace (sim seconds per wall second).
     """
     output.mkdir(parents=True, exist_ok=True)
     isolate()
@@ -339,9 +344,9 @@ def run_scenario(
     overrides: dict[str, dict[str,
                               object]] = {'recorder': {'output': str(run_bag), 'overwrite': True}}
     if scheduled:
-        overrides |= {
-            'push_estimator': estimator_parameters(model, profile), 'gain_scheduler': scheduler
-        }
+        sensors = sensor_parameters(model, profile)
+        overrides |= {'push_estimator': sensors['push_estimator'],
+                      'gain_scheduler': scheduler | sensors['gain_scheduler']}
     # the player (always in its own process) starts once the simulator and the recorder are
     # matched to it; the simulator, once its own reader is matched to the player
     overrides |= {

@@ -26,7 +26,9 @@ from typing import Protocol
 from balance_ros.core.control.gain_table import GainTable
 from balance_ros.core.control.law import control_torque, foot_bounds
 from balance_ros.core.control.lqr_tables import upright_lqr
-from balance_ros.core.control.scheduling import GainScheduler, Schedule, SchedulerSettings
+from balance_ros.core.control.scheduling import (
+    GainScheduler, Schedule, scheduler_sensor_settings, SchedulerSettings,
+)
 from balance_ros.core.dynamics.profile import NOMINAL, RobotProfile
 from balance_ros.core.dynamics.simulation import Simulation, SimulatorSettings
 from balance_ros.core.estimation.observer import EstimatorSettings, PushEstimator, sensor_settings
@@ -143,11 +145,11 @@ class Oracle:
     A gain scheduler told the true push instead of the estimate.
 
     The table lookup for ``push`` (its ``start`` in s of sim time) from the period it starts, the
-    no-push schedule before.
+    no-push schedule before (``scheduler`` knowing the push's kind: no running gate).
     """
 
     def __init__(self, scheduler: GainScheduler, push: Push) -> None:
-        self.scheduler = scheduler
+        self.scheduler = scheduler.knowing_the_kind()
         self.push = push
         self.lead = scheduler.model.spec.control_period
         """A schedule applies one period after its estimate's stamp."""
@@ -176,16 +178,18 @@ def true_estimate(push: Push, time: float) -> PushEstimate:
 
 
 def suite_scheduler(robot: ContactRobot, impulse_table: GainTable, constant_table: GainTable,
-                    settings: SchedulerSettings | None = None) -> GainScheduler:
+                    settings: SchedulerSettings | None = None,
+                    profile: RobotProfile = NOMINAL) -> GainScheduler:
     """
     Return the suite's gain scheduler on these tables.
 
-    With the model's settings unless ``settings``.
+    With the model's settings set for ``profile``'s sensors
+    (:func:`scheduling.scheduler_sensor_settings`) unless ``settings``.
     """
     return GainScheduler(
-        robot, settings
-        or node_settings(SchedulerSettings, 'gain_scheduler', robot, str(robot.spec.path)),
-        impulse_table, constant_table)
+        robot, settings or scheduler_sensor_settings(
+            node_settings(SchedulerSettings, 'gain_scheduler', robot, str(robot.spec.path)),
+            profile), impulse_table, constant_table)
 
 
 def run_closed_loop(
@@ -198,13 +202,15 @@ def run_closed_loop(
     Run the chain for ``duration`` seconds with push requests (stamps in ns of sim time).
 
     Every node's settings are the model's (:func:`parameters.node_settings`, as the generated
-    parameter files give them), the estimator's set for the profile's sensors
-    (:func:`observer.sensor_settings`, as ``tools.demo.run_scenario`` sets the node); ``estimator``
-    and ``scheduler`` replace those two.  The simulated robot is ``profile``'s (the simulator
-    node's ``profile`` parameter); the traces are what its sensors read.
+    parameter files give them), the estimator's and scheduler's set for the profile's sensors
+    (:func:`observer.sensor_settings`, :func:`scheduling.scheduler_sensor_settings`, as
+    ``tools.demo.run_scenario`` sets the nodes); ``estimator`` and ``scheduler`` replace those two.
+    The simulated robot is ``profile``'s (the simulator node's ``profile`` parameter); the traces
+    are what its sensors read.
     """
-    return run_policy_loop(robot, suite_scheduler(robot, impulse_table, constant_table, scheduler),
-                           requests, duration, cop_margin, estimator, profile)
+    return run_policy_loop(
+        robot, suite_scheduler(robot, impulse_table, constant_table, scheduler, profile),
+        requests, duration, cop_margin, estimator, profile)
 
 
 def run_policy_loop(robot: ContactRobot, policy: SchedulePolicy, requests: tuple[PushRequest, ...],

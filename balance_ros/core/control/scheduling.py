@@ -1,25 +1,28 @@
 """
 Gain scheduling (paper II-C): the table controller for the current or the last detected push.
 
-No push known: the impulse table at size 0 (at ``rest_height``, forward).  An impulse, while it
-runs and for ``impulse_hold`` seconds after it ended: the impulse table at its size, height and
-direction.  A constant push: the constant table at its size, height and direction.  An impulse
-estimate with force 0 is one that has ended (:class:`estimation.PushEstimator`); its hold counts
-from the first such estimate.  Lookups
-interpolate the tables (:meth:`GainTable.lookup`), clamp pushes outside them and say so, and
-carry the tables' recovery flags so a push in a region that does not recover can be reported.
+No push known: the impulse table at size 0 (at ``rest_height``, forward).  A push that runs, not
+yet classified: the constant table at its force while that has stayed within
+``running_constant_force``, else the impulse table at its running impulse.  An impulse, once it
+has ended and for ``impulse_hold`` seconds: the impulse table at its size, height and direction.
+A constant push: the constant table at its size, height and direction.  An impulse estimate with
+force 0 is one that has ended (:class:`estimation.PushEstimator`); its hold counts from the first
+such estimate.  Lookups interpolate the tables (:meth:`GainTable.lookup`), clamp pushes outside
+them and say so, and carry the tables' recovery flags so a push in a region that does not recover
+can be reported.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from balance_ros.core.control.gain_table import GainTable
+from balance_ros.core.dynamics.profile import RobotProfile
 from balance_ros.core.errors import ConfigError, TableError
 from balance_ros.core.io.interfaces import PushEstimate
 from balance_ros.core.model.contact_robot import ContactRobot
 from balance_ros.core.model.push import PushKind
-from balance_ros.core.settings import NON_NEGATIVE, require, RobotSettings, setting
+from balance_ros.core.settings import NON_NEGATIVE, RobotSettings, setting
 import numpy as np
 
 
@@ -39,23 +42,32 @@ class SchedulerSettings(RobotSettings):
         'long enough for the slowest recovery in the tables (switching to the no-push gains '
         'mid-recovery can topple a robot that the impulse gains would have brought back)',
         NON_NEGATIVE, dynamic=True)
-    running_table: str = setting(
-        'impulse',
-        "table while a push runs and is not yet classified: 'impulse' (the impulse table at the "
-        "running impulse's size: the larger of force x 0.1 s and the impulse so far) or "
-        "'constant' "
-        '(the constant table at the current force: better for constant pushes, ruinous for '
-        'impulses)',
-        dynamic=True)
+    running_constant_force: float = setting(
+        0.0,
+        'a push running and not yet classified is scheduled on the constant table at its force '
+        'while its force estimate has stayed at most this (N), and from its first estimate above '
+        'it until it ends on the impulse table at the running impulse (the larger of force x '
+        '0.1 s and the impulse so far): a weak push is served as the constant push it may be, '
+        'which needs its lean at once, while an impulse that weak still recovers on those gains; '
+        "a stronger one as the impulse it may be (0: the impulse table always; a model's value "
+        'is measured, config/tuning/<model>.yaml)',
+        NON_NEGATIVE, dynamic=True)
     rest_height: float = setting(
         1.4918,
         'height (m) whose size-0 impulse gains are used when no push is known (default: the '
         "sagittal head, as the torque controller's startup gains)", NON_NEGATIVE, dynamic=True)
 
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        require(self.running_table in ('constant', 'impulse'), 'running_table', self.running_table,
-                "must be 'constant' or 'impulse'")
+
+def scheduler_sensor_settings(settings: SchedulerSettings,
+                              profile: RobotProfile) -> SchedulerSettings:
+    """
+    Return ``settings`` for the joint readings of a robot profile.
+
+    For noisy readings without the running gate (``running_constant_force`` 0): their filtered
+    force rises over 40-50 ms, so every strong impulse would run on constant gains meanwhile
+    (measured in the README).  Unchanged for exact readings.
+    """
+    return replace(settings, running_constant_force=0.0) if profile.noisy_readings else settings
 
 
 @dataclass(frozen=True)
@@ -111,6 +123,7 @@ class GainScheduler:
         """Whether the last estimate was older than the one before it."""
         self._ended: tuple[
             float, float] | None = None  # (onset, first stamp seen ended) of the kept impulse
+        self._running: tuple[float, bool] | None = None  # (onset, force exceeded the gate)
 
     @property
     def state_names(self) -> tuple[str, ...]:
@@ -124,6 +137,15 @@ class GainScheduler:
         states = np.concatenate([self._order, n + self._order])
         return (schedule.gains[np.ix_(self._order, states)], schedule.desired[states],
                 schedule.efforts[self._order])
+
+    def knowing_the_kind(self) -> GainScheduler:
+        """
+        Return this scheduler for estimates that know a running push's kind (an oracle's).
+
+        Its ``running_constant_force`` 0: a running impulse is then an impulse, not ambiguous.
+        """
+        return GainScheduler(self.model, replace(self.settings, running_constant_force=0.0),
+                             self._tables[PushKind.IMPULSE], self._tables[PushKind.CONSTANT])
 
     def rest(self, reason: str = 'no push') -> Schedule:
         """Return the no-push schedule: the impulse table at size 0."""
@@ -150,7 +172,7 @@ class GainScheduler:
             return self._at(PushKind.CONSTANT, estimate, 'constant push')
         if estimate.force > 0:
             self._ended = None
-            if self.settings.running_table == 'constant':
+            if self._serves_constant(estimate):
                 return self._lookup(
                     PushKind.CONSTANT, estimate.force, estimate.height, estimate.direction,
                     'push running (not yet classified): constant table at its force')
@@ -163,6 +185,15 @@ class GainScheduler:
         if left <= 0:
             return self.rest('impulse hold expired')
         return self._at(PushKind.IMPULSE, estimate, f'last impulse held ({left:.2f} s left)')
+
+    def _serves_constant(self, estimate: PushEstimate) -> bool:
+        """Whether a running push's force estimate has stayed within ``running_constant_force``."""
+        onset = estimate.stamp - estimate.elapsed
+        if self._running is None or abs(self._running[0] - onset) > 1e-6:
+            self._running = (onset, False)
+        if estimate.force > self.settings.running_constant_force:
+            self._running = (onset, True)
+        return not self._running[1]
 
     def _at(self, kind: PushKind, estimate: PushEstimate, reason: str) -> Schedule:
         return self._lookup(kind, estimate.size, estimate.height, estimate.direction, reason)

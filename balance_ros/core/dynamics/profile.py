@@ -112,6 +112,13 @@ class RobotProfile:
         """Whether every option is off (the ideal robot)."""
         return all(getattr(self, f.name) == 0 for f in option_fields())
 
+    @property
+    def noisy_readings(self) -> bool:
+        """Whether its joint readings are noisy: any position or velocity noise or quantisation."""
+        return any(getattr(self, f'{figure}_{kind}')
+                   for figure in ('position_noise', 'velocity_noise', 'encoder_resolution')
+                   for kind in ('revolute', 'prismatic'))
+
     def rng(self, stream: int) -> np.random.Generator:
         """Return the generator of one stream (``*_STREAM``), fresh from the seed."""
         return np.random.default_rng([self.seed, stream])

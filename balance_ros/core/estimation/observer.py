@@ -202,7 +202,7 @@ def sensor_settings(settings: EstimatorSettings, profile: RobotProfile) -> Estim
         figures[f'position_noise_{kind}'] = math.hypot(
             figures[f'position_noise_{kind}'],
             getattr(profile, f'encoder_resolution_{kind}') / math.sqrt(12))
-    if not any(figures.values()):
+    if not profile.noisy_readings:
         return settings
     return replace(settings, observer_gain=NOISY_OBSERVER_GAIN, force_drift=NOISY_FORCE_DRIFT,
                    impulse_max_duration=NOISY_IMPULSE_MAX_DURATION,

@@ -215,16 +215,17 @@ def largest_passing(ok: Callable[[float], bool], resolution: float, upper: float
     return size(success)
 
 
-def closed_loop_policy(bench: Bench, controller: str, push: Push) -> SchedulePolicy:
+def closed_loop_policy(bench: Bench, controller: str, push: Push,
+                       profile: RobotProfile = NOMINAL) -> SchedulePolicy:
     """
     Return the scheduling step of a CLOSED_LOOP controller for a run.
 
-    With ``push`` (its start in s).
+    With ``push`` (its start in s), the scheduler set for ``profile``'s sensors.
     """
     if controller == 'lqr_upright':
         return bench.fixed_lqr
     scheduler = suite_scheduler(bench.robot, bench.tables[PushKind.IMPULSE],
-                                bench.tables[PushKind.CONSTANT])
+                                bench.tables[PushKind.CONSTANT], profile=profile)
     if controller == 'scheduled':
         return Oracle(scheduler, push)
     if controller == SUITE:
@@ -249,7 +250,7 @@ def closed_loop_verdict(bench: Bench, controller: str, push: Push,
         requests.append(
             PushRequest.of(int(round((PUSH_START + push.length) * 1e9)), PushWrench(0.0, 0.0,
                                                                                     0.0)))
-    run = run_policy_loop(bench.robot, closed_loop_policy(bench, controller, push),
+    run = run_policy_loop(bench.robot, closed_loop_policy(bench, controller, push, profile),
                           tuple(requests), PUSH_START + SETTLE_HORIZON,
                           bench.factory.settings.cop_margin, profile=profile)
     return {'paper': run.recovered, 'physical': run.recovered and run.foot_ok}
