@@ -12,7 +12,9 @@ from pathlib import Path
 
 from balance_ros.core.control.closed_loop import FixedGains, Oracle, suite_scheduler, true_estimate
 from balance_ros.core.control.lqr_tables import upright_lqr_tables
-from balance_ros.core.control.scheduling import scheduler_sensor_settings, SchedulerSettings
+from balance_ros.core.control.scheduling import (
+    NOISY_IMPULSE_HOLD, scheduler_sensor_settings, SchedulerSettings,
+)
 from balance_ros.core.dynamics.profile import load_profile, NOMINAL, with_mass_error
 from balance_ros.core.errors import ConfigError
 from balance_ros.core.estimation.detectability import DetectionBound
@@ -302,8 +304,9 @@ def test_noisy_readings_run_the_chain_without_the_running_gate(bench: Bench) -> 
     Under noisy joint readings the scheduler runs with no running gate, offline and over DDS.
 
     Their filtered force rises over 40-50 ms, so a strong impulse would run on constant gains
-    meanwhile; exact readings keep the model's gate (config/tuning/sagittal.yaml), and the
-    demo sets the scheduler node as the offline chain sets its scheduler.
+    meanwhile; and a held impulse's gains are kept NOISY_IMPULSE_HOLD.  Exact readings keep the
+    model's gate (config/tuning/sagittal.yaml) and hold; the demo sets the scheduler node as the
+    offline chain sets its scheduler.
     """
     cli = benchmark_script('loop')
     realistic = load_profile(cli.REALISTIC)
@@ -311,15 +314,16 @@ def test_noisy_readings_run_the_chain_without_the_running_gate(bench: Bench) -> 
                           str(bench.robot.spec.path))
     assert tuned.running_constant_force > 0
     assert scheduler_sensor_settings(tuned, NOMINAL) is tuned
-    assert scheduler_sensor_settings(tuned, realistic) == replace(tuned,
-                                                                  running_constant_force=0.0)
+    noisy = replace(tuned, running_constant_force=0.0, impulse_hold=NOISY_IMPULSE_HOLD)
+    assert NOISY_IMPULSE_HOLD < tuned.impulse_hold
+    assert scheduler_sensor_settings(tuned, realistic) == noisy
     assert scheduler_sensor_settings(tuned, replace(NOMINAL, velocity_noise_revolute=0.01)
-                                     ).running_constant_force == 0.0
+                                     ) == noisy
     policy = closed_loop_policy(bench, SUITE, Push(PushKind.CONSTANT, 10.0, bench.head),
                                 realistic)
     assert policy.settings.running_constant_force == 0.0
     assert closed_loop_policy(bench, SUITE, Push(PushKind.CONSTANT, 10.0, bench.head)
                               ).settings == tuned
     assert sensor_parameters('sagittal', cli.REALISTIC)['gain_scheduler'] == {
-        'running_constant_force': 0.0}
+        'running_constant_force': 0.0, 'impulse_hold': NOISY_IMPULSE_HOLD}
     assert sensor_parameters('sagittal', None) == {'push_estimator': {}, 'gain_scheduler': {}}

@@ -58,16 +58,26 @@ class SchedulerSettings(RobotSettings):
         "sagittal head, as the torque controller's startup gains)", NON_NEGATIVE, dynamic=True)
 
 
+NOISY_IMPULSE_HOLD = 3.0
+"""impulse_hold (s) for noisy joint readings.  On them a held impulse entry's gains keep the robot
+shaking (the hip at 0.068 rad/s rms 4 s after a 1 N·s push under the realistic profile, above the
+settle test's 0.05; 20 of the delay1 suite's 21 failing impulse sizes were such, not falls), which
+the no-push gains calm: held 0.5, 1, 1.5 or 3 s (the longest tried), 31 or 32 of those 32 sizes
+recover (README)."""
+
+
 def scheduler_sensor_settings(settings: SchedulerSettings,
                               profile: RobotProfile) -> SchedulerSettings:
     """
     Return ``settings`` for the joint readings of a robot profile.
 
-    For noisy readings without the running gate (``running_constant_force`` 0): their filtered
-    force rises over 40-50 ms, so every strong impulse would run on constant gains meanwhile
-    (measured in the README).  Unchanged for exact readings.
+    For noisy readings no running gate (``running_constant_force`` 0: their filtered force rises
+    over 40-50 ms, so every strong impulse would run on constant gains meanwhile) and
+    NOISY_IMPULSE_HOLD.  Unchanged for exact readings.
     """
-    return replace(settings, running_constant_force=0.0) if profile.noisy_readings else settings
+    if not profile.noisy_readings:
+        return settings
+    return replace(settings, running_constant_force=0.0, impulse_hold=NOISY_IMPULSE_HOLD)
 
 
 @dataclass(frozen=True)
