@@ -31,14 +31,17 @@ scenarios:
     description: >
       Like paper Fig. 4: constant pushes at the head, each held 4 s, then released with 4 s to
       recover. The paper's series is 10, 20, 30, 35 and 40 N; the node suite (estimator in the
-      loop) recovers head constant pushes up to about 22 N, so this series is 6, 10, 15, 20 N
-      (6 N rather than 5 N: the estimator's onset threshold is 5 N).
+      loop) recovers head constant pushes up to 31.5 N (35 N topples it, and 40 N is past even
+      the push-known-at-once controller's physical limit, 39 N), so this series stops at 30 N:
+      6, 10, 15, 20, 25, 30 N (6 N rather than 5 N: the estimator's onset threshold is 5 N).
       benchmarks/recovery.py reports the limits.
     pushes:
       - {kind: constant, size: 6.0, height: head, direction: forward, start: 0.5, duration: 4.0}
       - {kind: constant, size: 10.0, height: head, direction: forward, start: 8.5, duration: 4.0}
       - {kind: constant, size: 15.0, height: head, direction: forward, start: 16.5, duration: 4.0}
       - {kind: constant, size: 20.0, height: head, direction: forward, start: 24.5, duration: 4.0}
+      - {kind: constant, size: 25.0, height: head, direction: forward, start: 32.5, duration: 4.0}
+      - {kind: constant, size: 30.0, height: head, direction: forward, start: 40.5, duration: 4.0}
     recovery: 4.0
   mixed_sequence:
     description: >

@@ -11,15 +11,17 @@ import math
 from pathlib import Path
 
 from balance_ros.core.control.closed_loop import (
-    FixedGains, replay_bag, run_closed_loop, run_policy_loop,
+    FixedGains, replay_bag, run_closed_loop, run_policy_loop, suite_scheduler,
 )
 from balance_ros.core.control.gain_table import GainTable, load_table
 from balance_ros.core.control.lqr_tables import upright_lqr_tables
+from balance_ros.core.control.scheduling import SchedulerSettings
 from balance_ros.core.dynamics.profile import NOMINAL
 from balance_ros.core.io.interfaces import PushWrench
 from balance_ros.core.io.recording import PushRequest
 from balance_ros.core.model.push import PushKind
 from balance_ros.core.model.robot import RobotModel
+from balance_ros.core.parameters import node_settings
 from factory import robot
 import numpy as np
 import pytest
@@ -45,6 +47,30 @@ def test_shipped_bags_are_recovered(repo_root: Path, sagittal_model: RobotModel,
     steady = active & (np.linalg.norm(run.push_force - run.estimated_force, axis=1)
                        < 0.05 * size + 1.0)
     assert steady.sum() > 0.7 * active.sum()
+
+
+def test_a_released_constant_push_keeps_the_centre_of_pressure_on_the_sole(
+        tables: tuple) -> None:
+    """
+    A 25 N head push held 3 s, then released: the foot holds by the physical criterion.
+
+    With the sagittal model's ``release_blend`` (config/tuning/sagittal.yaml); released at once
+    (0), the no-push gains' hip torque swings within a period and the centre of pressure passes
+    the toe (measured 40 ms after the release, by 6.2 % of the sole's bound on constant_series).
+    """
+    model = robot('sagittal')
+    head = model.head_height()
+    requests = (PushRequest.of(int(1e9), PushWrench(25.0, head, 0.0)),
+                PushRequest.of(int(4e9), PushWrench(0.0, 0.0, 0.0)))
+    settings = node_settings(SchedulerSettings, 'gain_scheduler', model, str(model.spec.path))
+    assert settings.release_blend > 0
+    held = {}
+    for blend in (settings.release_blend, 0.0):
+        scheduler = suite_scheduler(model, *tables, replace(settings, release_blend=blend))
+        run = run_policy_loop(model, scheduler, requests, 4.5)
+        assert run.fall is None
+        held[blend] = run.foot_ok
+    assert held == {settings.release_blend: True, 0.0: False}
 
 
 def test_a_push_beyond_the_tables_topples_the_robot(sagittal_model: RobotModel,

@@ -131,8 +131,8 @@ def test_shipped_scenarios_follow_the_paper(shipped: dict) -> None:
     ]
     impulses, constants, mixed, *_ = shipped.values()
     assert [p.size for p in impulses.pushes] == [2.5, 5.0, 8.0, 10.0, 11.0]  # Fig. 3
-    # Fig. 4 is 10-40 N; the node suite recovers head constant pushes up to ~22 N (README)
-    assert [p.size for p in constants.pushes] == [6.0, 10.0, 15.0, 20.0]
+    # Fig. 4 is 10-40 N; the node suite recovers head constant pushes up to 31.5 N (README)
+    assert [p.size for p in constants.pushes] == [6.0, 10.0, 15.0, 20.0, 25.0, 30.0]
     for scenario, kind in ((impulses, PushKind.IMPULSE), (constants, PushKind.CONSTANT)):
         assert all(p.kind is kind and p.height == pytest.approx(HEAD) and p.direction == 0.0
                    for p in scenario.pushes)

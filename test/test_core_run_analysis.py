@@ -99,7 +99,9 @@ def test_a_push_is_scored_until_the_robot_falls() -> None:
     The estimates of a falling robot do not count for the push it fell under.
 
     A 20 N push read as 20 N until the ankle leaves its limits at 6.5 s, as 300 N after: sized
-    20 N, not the 92 N of the whole push.  A push after the fall is still scored (missed).
+    20 N, not the 92 N of the whole push.  A push after the fall is no episode: it pushed a fallen
+    robot (over DDS, the 25 and 30 N pushes of constant_series after the realistic robot fell were
+    read 1391 % off, on the estimates of a robot on the ground).
     """
     run = _record([(5.0, 7.0, 20.0), (7.5, 7.6, 30.0)],
                   [(5.04, 6.5, PushKind.CONSTANT, 20.0, 20.0),
@@ -107,7 +109,7 @@ def test_a_push_is_scored_until_the_robot_falls() -> None:
     run.positions[run.state_time >= 6.5 - 1e-9, 0] = -0.6
     summary = summarize(run, robot('sagittal'))
     assert summary.fell and '6.50' in summary.fall_reason
-    fell_under, after = summary.episodes
+    (fell_under,) = summary.episodes
     assert fell_under.estimated_size == pytest.approx(20.0)
     assert push_episodes(run)[0].estimated_size == pytest.approx(91.8, abs=0.1)
-    assert after.detection_delay == math.inf
+    assert len(push_episodes(run)) == 2

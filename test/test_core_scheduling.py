@@ -158,6 +158,48 @@ def test_ended_impulse_is_held_then_expires(sagittal: ContactRobot, tables: dict
     assert held.reason.startswith('last impulse held')
 
 
+def test_an_ended_constant_push_blends_into_the_next_schedule(sagittal: ContactRobot,
+                                                              tables: dict) -> None:
+    """
+    After a constant push ends, release_blend (0.1 s) moves its last schedule to the rest one.
+
+    Linearly by the time since the first estimate after it ended: that estimate gets the push's
+    own schedule, 0.05 s later the midpoint, from 0.1 s the rest schedule.  A push running during
+    the blend gets its own schedule at once and ends the blend; with release_blend 0 the rest
+    schedule comes at once.
+    """
+    constant, impulse = tables[PushKind.CONSTANT], tables[PushKind.IMPULSE]
+    last = constant.lookup(30.0, 1.4, 0.0)
+    rest = impulse.lookup(0.0, REST, 0.0)
+
+    def pushed(scheduler: GainScheduler) -> None:
+        for stamp in (5.0, 5.01):
+            scheduler.schedule(_estimate(stamp, PushKind.CONSTANT, 30.0, 1.4, 0.0, force=30.0,
+                                         elapsed=stamp - 1.0))
+
+    scheduler = _scheduler(sagittal, tables, release_blend=0.1)
+    pushed(scheduler)
+    for stamp, weight in ((5.02, 0.0), (5.07, 0.5), (5.11, 0.9)):
+        blended = scheduler.schedule(_estimate(stamp, None))
+        np.testing.assert_allclose(blended.gains, (1 - weight) * last.gains + weight * rest.gains)
+        np.testing.assert_allclose(blended.desired,
+                                   (1 - weight) * last.desired + weight * rest.desired)
+        np.testing.assert_allclose(blended.efforts,
+                                   (1 - weight) * last.u_desired + weight * rest.u_desired)
+        assert 'blended from the constant push that ended' in blended.reason
+        assert blended.kind is PushKind.IMPULSE and blended.size == 0.0
+    _assert_lookup(scheduler.schedule(_estimate(5.12, None)), impulse, 0.0, REST, 0.0)
+    pushed(scheduler)
+    scheduler.schedule(_estimate(5.02, None))
+    running = scheduler.schedule(_estimate(5.03, PushKind.IMPULSE, 2.0, 1.1, 0.0, force=20.0,
+                                           elapsed=0.0))
+    _assert_lookup(running, impulse, 2.0, 1.1, 0.0)
+    _assert_lookup(scheduler.schedule(_estimate(5.04, None)), impulse, 0.0, REST, 0.0)
+    at_once = _scheduler(sagittal, tables)
+    pushed(at_once)
+    _assert_lookup(at_once.schedule(_estimate(5.02, None)), impulse, 0.0, REST, 0.0)
+
+
 def test_zero_hold_drops_the_ended_impulse_at_once(sagittal: ContactRobot, tables: dict) -> None:
     """With impulse_hold 0 an ended impulse gives the size-0 gains."""
     scheduler = _scheduler(sagittal, tables, impulse_hold=0.0)
@@ -244,7 +286,7 @@ def test_stamps(sagittal: ContactRobot, tables: dict) -> None:
 
 
 @pytest.mark.parametrize('field, value', [('impulse_hold', -1.0), ('impulse_hold', math.inf),
-                                          ('rest_height', math.nan),
+                                          ('release_blend', -0.1), ('rest_height', math.nan),
                                           ('joints', ('hip', 'hip'))])
 def test_settings_validation_names_the_parameter(field: str, value: object) -> None:
     """Bad settings raise ConfigError naming the parameter."""

@@ -15,6 +15,7 @@ from balance_ros.core.settings import RobotSettings
 from balance_ros.tools.params import (
     file_values, model_files, NODE_SETTINGS, parameter_file, render,
 )
+from factory import CASES
 import pytest
 import yaml
 
@@ -84,28 +85,35 @@ def test_the_lateral_file_names_its_feet_joints_and_rate(repo_root: Path) -> Non
         'ros__parameters']['topics']
 
 
-def test_a_tuning_file_sets_its_models_measured_values(repo_root: Path) -> None:
+@pytest.mark.parametrize('model', [case.name for case in CASES])
+def test_a_tuning_file_sets_its_models_measured_values(repo_root: Path, model: str) -> None:
     """
-    config/tuning/sagittal.yaml's scheduler gate reaches the parameter file and the offline chain.
+    Each value of a model's tuning file reaches its parameter file and the offline chain.
 
-    A model without a tuning file keeps the settings' defaults.
+    (config/tuning/<model>.yaml: the sagittal scheduler's gate and release blend, the 3-D one's
+    gate); the scheduler's gate and blend keep their defaults where no file sets them (the
+    lateral model has no tuning file).
     """
     from balance_ros.core.control.scheduling import SchedulerSettings
-    from balance_ros.core.parameters import node_settings
+    from balance_ros.core.parameters import NODE_SETTINGS, node_settings
     from factory import robot
 
-    tuned = yaml.safe_load((repo_root / 'config' / 'tuning' / 'sagittal.yaml').read_text())
-    gate = tuned['gain_scheduler']['running_constant_force']
-    assert gate > SchedulerSettings().running_constant_force
-    doc = yaml.safe_load((repo_root / 'config' / 'sagittal.yaml').read_text())
-    assert doc['gain_scheduler']['ros__parameters']['running_constant_force'] == gate
-    sagittal = robot('sagittal')
-    assert node_settings(SchedulerSettings, 'gain_scheduler', sagittal,
-                         'm.yaml').running_constant_force == gate
-    assert not (repo_root / 'config' / 'tuning' / 'lateral.yaml').exists()
-    assert node_settings(SchedulerSettings, 'gain_scheduler', robot('lateral'),
-                         'm.yaml').running_constant_force == SchedulerSettings(
-                         ).running_constant_force
+    path = repo_root / 'config' / 'tuning' / f'{model}.yaml'
+    tuned = yaml.safe_load(path.read_text()) if path.exists() else {'model': model}
+    assert tuned.pop('model') == model
+    assert tuned or model == 'lateral'  # the models whose tuning was measured have a file
+    doc = yaml.safe_load((repo_root / 'config' / f'{model}.yaml').read_text())
+    for node, values in tuned.items():
+        cls = NODE_SETTINGS[node]
+        settings = node_settings(cls, node, robot(model), 'm.yaml')
+        for name, value in values.items():
+            assert value != getattr(cls(), name), (node, name)
+            assert doc[node]['ros__parameters'][name] == value
+            assert getattr(settings, name) == value
+    scheduler = node_settings(SchedulerSettings, 'gain_scheduler', robot(model), 'm.yaml')
+    for name in ('running_constant_force', 'release_blend'):
+        default = getattr(SchedulerSettings(), name)
+        assert getattr(scheduler, name) == tuned.get('gain_scheduler', {}).get(name, default)
 
 
 @pytest.mark.parametrize('text, problem', [

@@ -4,30 +4,34 @@ rosbag2_bagfile_information:
   custom_data:
     description: "Like paper Fig. 4: constant pushes at the head, each held 4 s, then
       released with 4 s to recover. The paper's series is 10, 20, 30, 35 and 40 N;
-      the node suite (estimator in the loop) recovers head constant pushes up to about
-      22 N, so this series is 6, 10, 15, 20 N (6 N rather than 5 N: the estimator's
-      onset threshold is 5 N). benchmarks/recovery.py reports the limits."
-    duration: '32.5'
+      the node suite (estimator in the loop) recovers head constant pushes up to 31.5
+      N (35 N topples it, and 40 N is past even the push-known-at-once controller's
+      physical limit, 39 N), so this series stops at 30 N: 6, 10, 15, 20, 25, 30 N
+      (6 N rather than 5 N: the estimator's onset threshold is 5 N). benchmarks/recovery.py
+      reports the limits."
+    duration: '48.5'
     generator: balance-make-bags from push_scenarios.yaml
     pushes: '[{kind: constant, size: 6.0, height: 1.4918, direction: 0.0, start: 0.5,
       duration: 4.0}, {kind: constant, size: 10.0, height: 1.4918, direction: 0.0,
       start: 8.5, duration: 4.0}, {kind: constant, size: 15.0, height: 1.4918, direction:
       0.0, start: 16.5, duration: 4.0}, {kind: constant, size: 20.0, height: 1.4918,
-      direction: 0.0, start: 24.5, duration: 4.0}]'
+      direction: 0.0, start: 24.5, duration: 4.0}, {kind: constant, size: 25.0, height:
+      1.4918, direction: 0.0, start: 32.5, duration: 4.0}, {kind: constant, size:
+      30.0, height: 1.4918, direction: 0.0, start: 40.5, duration: 4.0}]'
     recovery: '4.0'
     scenario: constant_series
     stamps: seconds from the scenario start (push_player shifts them to sim 
       time)
   duration:
-    nanoseconds: 32000000000
+    nanoseconds: 48000000000
   files:
   - duration:
-      nanoseconds: 32000000000
-    message_count: 9
+      nanoseconds: 48000000000
+    message_count: 13
     path: constant_series_0.mcap
     starting_time:
       nanoseconds_since_epoch: 500000000
-  message_count: 9
+  message_count: 13
   relative_file_paths:
   - constant_series_0.mcap
   ros_distro: jazzy
@@ -35,7 +39,7 @@ rosbag2_bagfile_information:
     nanoseconds_since_epoch: 500000000
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 9
+  - message_count: 13
     topic_metadata:
       name: /push/request
       offered_qos_profiles:

@@ -10,3 +10,10 @@ gain_scheduler:
   # before, 45 N and above lose 3.5 N·s impulses (35 N for 0.1 s on constant gains) and gain no
   # constant push (32-34 N fail on those gains).
   running_constant_force: 40.0
+  # After a constant push ends, move from its last schedule to the no-push one over this time
+  # (s). Measured on bags/constant_series and single head pushes held 3 s, then released
+  # (closed-loop chain, shipped tables): at once, every release from 18 N put the centre of
+  # pressure past the toe for a period (by 1.6, 6.2 and 12.0 % of the sole's bound 40 ms after
+  # the bag's 20, 25 and 30 N releases: the no-push gains' hip torque swings within the period);
+  # over 0.1 s (and 0.3 s), no release of 6-28 N did, both ways.
+  release_blend: 0.1

@@ -5,7 +5,9 @@ No push known: the impulse table at size 0 (at ``rest_height``, forward).  A pus
 yet classified: the constant table at its force while that has stayed within
 ``running_constant_force``, else the impulse table at its running impulse.  An impulse, once it
 has ended and for ``impulse_hold`` seconds: the impulse table at its size, height and direction.
-A constant push: the constant table at its size, height and direction.  An impulse estimate with
+A constant push: the constant table at its size, height and direction; once it has ended, the
+schedule moves from its last one to the next linearly over ``release_blend`` seconds (unless a
+push runs meanwhile).  An impulse estimate with
 force 0 is one that has ended (:class:`estimation.PushEstimator`); its hold counts from the first
 such estimate.  Lookups interpolate the tables (:meth:`GainTable.lookup`), clamp pushes outside
 them and say so, and carry the tables' recovery flags so a push in a region that does not recover
@@ -52,6 +54,13 @@ class SchedulerSettings(RobotSettings):
         "a stronger one as the impulse it may be (0: the impulse table always; a model's value "
         'is measured, config/tuning/<model>.yaml)',
         NON_NEGATIVE, dynamic=True)
+    release_blend: float = setting(
+        0.0,
+        'after a constant push ends, move from its last gains, x_d and u_d to the next schedule '
+        'linearly over this time (s), unless a push runs meanwhile (0: at once; then the no-push '
+        'gains take the robot back from its lean at once, and the swing of their torques can put '
+        "a centre of pressure past its sole within a period; a model's value is measured, "
+        'config/tuning/<model>.yaml)', NON_NEGATIVE, dynamic=True)
     rest_height: float = setting(
         1.4918,
         'height (m) whose size-0 impulse gains are used when no push is known (default: the '
@@ -134,6 +143,8 @@ class GainScheduler:
         self._ended: tuple[
             float, float] | None = None  # (onset, first stamp seen ended) of the kept impulse
         self._running: tuple[float, bool] | None = None  # (onset, force exceeded the gate)
+        self._release: tuple[Schedule, float | None] | None = None
+        """A constant push's last schedule and the first stamp seen after its end (None before)."""
 
     @property
     def state_names(self) -> tuple[str, ...]:
@@ -174,6 +185,10 @@ class GainScheduler:
                 f'estimate stamp {estimate.stamp} s is not a time between 0 and 2^31 s')
         self.out_of_order = self._stamp is not None and estimate.stamp < self._stamp
         self._stamp = estimate.stamp
+        return self._released(estimate, self._chosen(estimate))
+
+    def _chosen(self, estimate: PushEstimate) -> Schedule:
+        """Return the table schedule for an estimate (before any release blend)."""
         if estimate.kind is None:
             self._ended = None
             return self.rest()
@@ -195,6 +210,38 @@ class GainScheduler:
         if left <= 0:
             return self.rest('impulse hold expired')
         return self._at(PushKind.IMPULSE, estimate, f'last impulse held ({left:.2f} s left)')
+
+    def _released(self, estimate: PushEstimate, chosen: Schedule) -> Schedule:
+        """
+        Return ``chosen``, or within ``release_blend`` of a constant push's end a blend.
+
+        From the push's last schedule to ``chosen``, by the time since the first estimate after
+        it ended; a running push, or time going back, ends the blend.
+        """
+        if estimate.kind is PushKind.CONSTANT:
+            self._release = (chosen, None)
+            return chosen
+        blend = self.settings.release_blend
+        if self._release is None or estimate.force > 0 or blend <= 0:
+            self._release = None
+            return chosen
+        last, since = self._release
+        if since is None:
+            since = estimate.stamp
+            self._release = (last, since)
+        weight = (estimate.stamp - since) / blend
+        if not 0 <= weight < 1:
+            self._release = None
+            return chosen
+        return Schedule(
+            (1.0 - weight) * last.gains + weight * chosen.gains,
+            (1.0 - weight) * last.desired + weight * chosen.desired,
+            (1.0 - weight) * last.efforts + weight * chosen.efforts, chosen.kind, chosen.size,
+            chosen.height, chosen.direction, tuple(dict.fromkeys(last.clamped + chosen.clamped)),
+            last.recovered_paper and chosen.recovered_paper,
+            last.recovered_physical and chosen.recovered_physical,
+            f'{chosen.reason}; blended from the constant push that ended '
+            f'({blend - (estimate.stamp - since):.2f} s left)')
 
     def _serves_constant(self, estimate: PushEstimate) -> bool:
         """Whether a running push's force estimate has stayed within ``running_constant_force``."""

@@ -198,7 +198,8 @@ def push_episodes(run: RunRecord, until: float = math.inf) -> list[PushEpisode]:
     detected since its onset: a push the estimator missed has an infinite delay (and an impulse
     no estimated size), not the delay to the next push's detection or the held size of the one
     before.  For a push that began before ``until`` (s; the robot's fall) only the estimates
-    before it count: what the estimator reads of a falling robot says nothing of the push.
+    before it count: what the estimator reads of a falling robot says nothing of the push.  A push
+    that began at or after ``until`` is no episode: it pushed a fallen robot.
     """
     active = run.push_size > DETECTION_FORCE
     episodes = []
@@ -207,7 +208,9 @@ def push_episodes(run: RunRecord, until: float = math.inf) -> list[PushEpisode]:
     onsets = [run.push_time[begin] for begin, _ in bounds[1:]] + [math.inf]
     for (begin, finish), next_onset in zip(bounds, onsets):
         start, end = run.push_time[begin], run.push_time[min(finish, len(run.push_time) - 1)]
-        limit = min(next_onset, until) if start < until else next_onset
+        if start >= until:
+            break
+        limit = min(next_onset, until)
         dt = np.diff(run.push_time[begin:finish + 1]).mean() if finish - begin > 1 else 0.0
         impulsive = bool(end - start <= 1.5 * IMPULSE_DURATION)
         force = run.push_force[begin:finish]
