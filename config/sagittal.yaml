@@ -39,7 +39,7 @@ push_estimator:
     onset_threshold: 5.0  # [dynamic] estimated push force (N) at which a push starts
     release_threshold: 2.5  # [dynamic] estimated push force (N) below which a push ends (at most onset_threshold)
     impulse_max_duration: 0.15  # [dynamic] a push that ends within this time (s) of its onset is an impulse, a longer one is constant
-    release_dwell: 0.0  # [dynamic] a constant push ends once its force has stayed below the release threshold this long (s): the noise's dips do not end it (0: at once)
+    release_dwell: 0.0  # [dynamic] a push ends once its force has stayed below the release threshold this long (s): the noise's dips do not end it (0: at once); one that went below it within impulse_max_duration of its onset is reported as that ended impulse meanwhile, and goes on only if its force comes back above the onset threshold
     max_gap: 0.1  # [dynamic] longest time (s) between two updates; after a longer gap (or a jump back in time) the observers restart (at least control_period)
     wrench_window: 0.001  # the foot wrenches are readings averaged over this time (s) before their stamp: the simulator's physics_dt (its readings are its last physics step); 0 for instantaneous sensors (at most control_period)
     contact_threshold: 5.0  # a foot is on the ground while its measured normal force (N) is above this; the base is placed on such a foot (the push contact if it is down)

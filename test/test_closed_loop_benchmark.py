@@ -25,7 +25,7 @@ from balance_ros.core.optimization.benchmark import (
     Bench, benchmark_jobs, case_limits, CLOSED_LOOP, closed_loop_limits, closed_loop_policy,
     closed_loop_verdict, load_bench, mass_error_sweep, PUSH_START, SUITE,
 )
-from balance_ros.core.parameters import node_settings
+from balance_ros.core.parameters import model_tuning, node_settings
 from balance_ros.tools import report
 from balance_ros.tools.demo import estimator_settings, model_file, sensor_parameters
 from factory import benchmark_script, REPO
@@ -299,14 +299,15 @@ def test_report_mass_sweep_options_are_checked(tmp_path: Path,
     assert '--mass-sweep is for the sagittal model' in capsys.readouterr().err
 
 
-def test_noisy_readings_run_the_chain_without_the_running_gate(bench: Bench) -> None:
+def test_noisy_readings_run_the_chain_on_the_noisy_running_gate(bench: Bench) -> None:
     """
-    Under noisy joint readings the scheduler runs with no running gate, offline and over DDS.
+    Under noisy joint readings the scheduler runs on the model's gate for them, offline and DDS.
 
-    Their filtered force rises over 40-50 ms, so a strong impulse would run on constant gains
-    meanwhile; and a held impulse's gains are kept NOISY_IMPULSE_HOLD.  Exact readings keep the
-    model's gate (config/tuning/sagittal.yaml) and hold; the demo sets the scheduler node as the
-    offline chain sets its scheduler.
+    The rule for noisy readings sets no running gate (their filtered force rises over 40-50 ms,
+    so a strong impulse would run on constant gains meanwhile) and keeps a held impulse's gains
+    NOISY_IMPULSE_HOLD; then the model's tuning file sets the gate it measured for them (30 N,
+    config/tuning/sagittal.yaml).  Exact readings keep the model's own gate and hold; the demo
+    sets the scheduler node as the offline chain sets its scheduler.
     """
     cli = benchmark_script('loop')
     realistic = load_profile(cli.REALISTIC)
@@ -314,16 +315,18 @@ def test_noisy_readings_run_the_chain_without_the_running_gate(bench: Bench) -> 
                           str(bench.robot.spec.path))
     assert tuned.running_constant_force > 0
     assert scheduler_sensor_settings(tuned, NOMINAL) is tuned
-    noisy = replace(tuned, running_constant_force=0.0, impulse_hold=NOISY_IMPULSE_HOLD)
+    ruled = replace(tuned, running_constant_force=0.0, impulse_hold=NOISY_IMPULSE_HOLD)
     assert NOISY_IMPULSE_HOLD < tuned.impulse_hold
-    assert scheduler_sensor_settings(tuned, realistic) == noisy
+    assert scheduler_sensor_settings(tuned, realistic) == ruled
     assert scheduler_sensor_settings(tuned, replace(NOMINAL, velocity_noise_revolute=0.01)
-                                     ) == noisy
+                                     ) == ruled
+    gate = model_tuning(bench.robot, noisy=True)['gain_scheduler']['running_constant_force']
+    assert 0 < gate < tuned.running_constant_force
     policy = closed_loop_policy(bench, SUITE, Push(PushKind.CONSTANT, 10.0, bench.head),
                                 realistic)
-    assert policy.settings.running_constant_force == 0.0
+    assert policy.settings == replace(ruled, running_constant_force=gate)
     assert closed_loop_policy(bench, SUITE, Push(PushKind.CONSTANT, 10.0, bench.head)
                               ).settings == tuned
     assert sensor_parameters('sagittal', cli.REALISTIC)['gain_scheduler'] == {
-        'running_constant_force': 0.0, 'impulse_hold': NOISY_IMPULSE_HOLD}
+        'running_constant_force': gate, 'impulse_hold': NOISY_IMPULSE_HOLD}
     assert sensor_parameters('sagittal', None) == {'push_estimator': {}, 'gain_scheduler': {}}

@@ -51,7 +51,7 @@ from balance_ros.core.optimization.equilibrium import equilibrium
 from balance_ros.core.optimization.lqr import lqr_gains
 from balance_ros.core.optimization.rollout import RolloutFactory
 from balance_ros.core.optimization.statics import Statics
-from balance_ros.core.parameters import node_settings
+from balance_ros.core.parameters import node_settings, sensor_node_settings
 from factory import CASES, ModelCase, REPO, robot
 import numpy as np
 import pytest
@@ -650,9 +650,9 @@ def chain() -> tuple[ContactRobot, GainTable, GainTable]:
 
 
 def _profiled_settings(model: ContactRobot, profile: RobotProfile) -> EstimatorSettings:
-    """Return the model's estimator set for ``profile``'s sensors (observer.sensor_settings)."""
-    return sensor_settings(
-        node_settings(EstimatorSettings, 'push_estimator', model, str(model.spec.path)), profile)
+    """Return the model's estimator set for ``profile``'s sensors (sensor_node_settings)."""
+    return sensor_node_settings(EstimatorSettings, 'push_estimator', model, str(model.spec.path),
+                                profile)
 
 
 def _profiled_run(chain: tuple, profile: RobotProfile, bag: str | None,
@@ -676,11 +676,13 @@ def profiled_bag(request: pytest.FixtureRequest, chain: tuple,
     return request.param, run, push_episodes(run.record(chain[0].joint_names))
 
 
-PROFILED_PUSHES = {'constant_series': 5, 'impulse_series': 4, 'mixed_sequence': 6}
+PROFILED_PUSHES = {'constant_series': 5, 'impulse_series': 5, 'mixed_sequence': 6}
 """The pushes of each bag that the profiled run reaches: the mixed bag is recovered; the impulse
-series topples the robot 1.6 s after its fourth impulse (10 N·s at the head; fall at 16.57 s), the
-constant series 1.5 s into its fifth push (25 N at the head; fall at 35.05 s).  The nominal chain
-recovers both bags to their ends (11 N·s, 30 N)."""
+series topples the robot 1.3 s after its fifth and last impulse (11 N·s at the head; fall at
+20.81 s), the constant series 1.7 s after its fifth push (25 N at the head) ended (fall at
+39.20 s).  The nominal chain recovers both bags to their ends (11 N·s, 30 N).  Before the noisy
+running gate (config/tuning/sagittal.yaml) the impulse series fell 1.6 s after its fourth impulse
+(10 N·s, at 16.57 s) and the constant series 1.5 s into its fifth push (at 35.05 s)."""
 PROFILED_FALLS = ('impulse_series', 'constant_series')
 """The bags whose profiled run falls (PROFILED_PUSHES)."""
 PROFILED_DETECTION_DELAY = 0.070
@@ -688,15 +690,16 @@ PROFILED_DETECTION_DELAY = 0.070
 filtered force has to rise above the 5 N onset: measured 20–30 ms for the impulses (25–100 N over
 0.1 s; 20 ms for those of 8 N·s and more), 30–50 ms for the 15–30 N pushes, 50–70 ms for 6–10 N."""
 PROFILED_IMPULSE_TOLERANCE = 0.10
-"""Issue 9's size target for a released impulse, met: measured 3.4–8.5 % (4.9–11.6 % before the
-height fit was an instrumental-variables one, its lower heights drawing other gains)."""
+"""Issue 9's size target for a released impulse, met: measured 3.3–9.2 % (3.4–8.5 % before the
+noisy running gate, 4.9–11.6 % before the height fit was an instrumental-variables one, its lower
+heights drawing other gains)."""
 PROFILED_RUNNING_IMPULSE_TOLERANCE = 0.30
 """Shortfall: run_analysis scores an impulse 50 ms after it ended, while it still runs (it is
 released 90–100 ms after it ended): its size max(force × 0.1 s, impulse so far) is then 20–28 % too
 large."""
 PROFILED_IMPULSE_HEIGHT_ERROR = 0.08
 """Shortfall: a released impulse's height error (m) reached instead of HEIGHT_TOLERANCE: measured
-0.8–7.2 cm (observer._HeightFit; a least-squares fit to the filter's force, which outlasts the
+0–7.3 cm (observer._HeightFit; a least-squares fit to the filter's force, which outlasts the
 push, was 21–31 cm off)."""
 
 
@@ -800,19 +803,18 @@ def test_profiled_estimator_stays_awake_after_a_tared_push(realistic: RobotProfi
     """
     Under the whole realistic profile, on the delay tables, every push of constant_series is seen.
 
-    Its 6 N push is taken for impulses, then tared away while it lasts; the noise rms that scales
-    the thresholds is learnt from the force's fast part (observer.NOISE_HIGHPASS), so the 10, 15
-    and 20 N pushes after it are seen (after 110, 60 and 40 ms; sized 8.0, 14.1 and 20.0 N).  With
-    the whole force's rms the tared push raised the thresholds and all three were missed.  (The
-    robot falls 1.6 s into the 20 N push: the delay tables' constant entries from the state the
-    running gains leave.)
+    The noise rms that scales the thresholds is learnt from the force's fast part
+    (observer.NOISE_HIGHPASS): with the whole force's rms, a 6 N push taken for impulses and tared
+    away while it lasted raised the thresholds, and the 10, 15 and 20 N pushes after it were
+    missed.  Now the pushes are seen after 110, 60, 50, 40 and 40 ms.  (The robot falls 1.8 s into
+    the 25 N push; before the noisy running gate, 1.6 s into the 20 N one.)
     """
     model = robot('sagittal')
     chain = (model, *(load_table(REPO / 'gain_tables' / f'sagittal_delay1_{k}.json', model)
                       for k in ('impulse', 'constant')))
     run = _profiled_run(chain, realistic, 'constant_series')
     episodes = push_episodes(run.record(model.joint_names))
-    assert [e.true_size for e in episodes] == pytest.approx([6.0, 10.0, 15.0, 20.0])
+    assert [e.true_size for e in episodes] == pytest.approx([6.0, 10.0, 15.0, 20.0, 25.0])
     assert all(e.detection_delay < 0.2 for e in episodes), episodes
 
 
@@ -860,6 +862,30 @@ def test_profiled_weak_constant_push_stays_one_push(realistic: RobotProfile) -> 
         steady = kind[run.time >= 1.5]
         assert run.recovered == recovers
         assert np.all(steady == KIND_CODES[PushKind.CONSTANT]) == recovers, dwell
+
+
+def test_profiled_weak_push_on_the_running_gate_is_one_push(realistic: RobotProfile) -> None:
+    """
+    Under the whole realistic profile, on the delay tables, a 6 N head push forward is one push.
+
+    With the model's running gate for noisy readings (config/tuning/sagittal.yaml) it runs on its
+    constant gains from its onset, and its filtered force dips below the release 0.22 s in.  It is
+    constant from 0.5 s after its onset to the end of the run, which recovers, and read within
+    10 % on average.  Ended as an impulse at that dip (before an impulse's end waited for
+    ``release_dwell``), it was taken for two impulses and the rest tared away (read 0.02 N).
+    """
+    model = robot('sagittal')
+    chain = (model, *(load_table(REPO / 'gain_tables' / f'sagittal_delay1_{k}.json', model)
+                      for k in ('impulse', 'constant')))
+    onset, size = 1.5, 6.0
+    requests = (PushRequest.of(int(onset * 1e9), PushWrench(size, model.head_height(), 0.0)),)
+    run = run_closed_loop(*chain, requests, onset + 4.0, profile=realistic)
+    steady = run.time >= onset + 0.5
+    assert run.recovered
+    assert np.all(run.estimates[steady, ESTIMATE_FIELDS.index('kind')]
+                  == KIND_CODES[PushKind.CONSTANT])
+    force = run.estimates[steady, ESTIMATE_FIELDS.index('force')].mean()
+    assert force == pytest.approx(size, rel=0.1)
 
 
 def test_the_profile_fails_the_nominal_estimator(chain: tuple, undelayed: RobotProfile) -> None:

@@ -95,12 +95,13 @@ def test_a_tuning_file_sets_its_models_measured_values(repo_root: Path, model: s
     lateral model has no tuning file).
     """
     from balance_ros.core.control.scheduling import SchedulerSettings
-    from balance_ros.core.parameters import NODE_SETTINGS, node_settings
+    from balance_ros.core.parameters import NODE_SETTINGS, node_settings, NOISY_READINGS
     from factory import robot
 
     path = repo_root / 'config' / 'tuning' / f'{model}.yaml'
     tuned = yaml.safe_load(path.read_text()) if path.exists() else {'model': model}
     assert tuned.pop('model') == model
+    tuned.pop(NOISY_READINGS, None)  # not the nodes' own values (the next test)
     assert tuned or model == 'lateral'  # the models whose tuning was measured have a file
     doc = yaml.safe_load((repo_root / 'config' / f'{model}.yaml').read_text())
     for node, values in tuned.items():
@@ -116,6 +117,38 @@ def test_a_tuning_file_sets_its_models_measured_values(repo_root: Path, model: s
         assert getattr(scheduler, name) == tuned.get('gain_scheduler', {}).get(name, default)
 
 
+@pytest.mark.parametrize('model', [case.name for case in CASES])
+def test_noisy_tuning_reaches_a_noisy_profile_only(repo_root: Path, model: str) -> None:
+    """
+    The values a tuning file measured for noisy readings set a node for a noisy profile's sensors.
+
+    After the node's own rule for them (the sagittal scheduler's gate under the realistic
+    profile), not for the ideal robot, and not in the generated parameter file.
+    """
+    from balance_ros.core.dynamics.profile import load_profile, NOMINAL
+    from balance_ros.core.parameters import (
+        NODE_SETTINGS, NOISY_READINGS, node_settings, SENSOR_RULES, sensor_node_settings)
+    from factory import robot
+
+    path = repo_root / 'config' / 'tuning' / f'{model}.yaml'
+    noisy = (yaml.safe_load(path.read_text()) if path.exists() else {}).get(NOISY_READINGS, {})
+    assert noisy or model != 'sagittal'  # the model whose noisy values were measured
+    realistic = load_profile(repo_root / 'config' / 'profiles' / 'realistic.yaml')
+    doc = yaml.safe_load((repo_root / 'config' / f'{model}.yaml').read_text())
+    for node, rule in SENSOR_RULES.items():
+        cls = NODE_SETTINGS[node]
+        own = node_settings(cls, node, robot(model), 'm.yaml')
+        assert sensor_node_settings(cls, node, robot(model), 'm.yaml', NOMINAL) == own
+        ruled = rule(own, realistic)
+        settings = sensor_node_settings(cls, node, robot(model), 'm.yaml', realistic)
+        values = noisy.get(node, {})
+        for name in (f.name for f in dataclasses.fields(cls)):
+            assert getattr(settings, name) == values.get(name, getattr(ruled, name)), name
+        for name, value in values.items():
+            assert value != getattr(ruled, name), (node, name)
+            assert doc[node]['ros__parameters'][name] != value, (node, name)
+
+
 @pytest.mark.parametrize('text, problem', [
     ('model: lateral\n', "tunes model 'lateral', not 'sagittal'"),
     ('gain_scheduler: {}\n', "missing field(s) ['model']"),
@@ -128,6 +161,11 @@ def test_a_tuning_file_sets_its_models_measured_values(repo_root: Path, model: s
     ('model: sagittal\ngain_scheduler: {running_constant_force: -1.0}\n',
      "gain_scheduler: parameter 'running_constant_force' = -1.0: must be a finite number >= 0"),
     ('model: [sagittal\n', 'not valid YAML'),
+    ('model: sagittal\nnoisy_readings: {planner: {x: 1}}\n',
+     "noisy_readings: unknown field(s) ['planner']"),
+    ('model: sagittal\nnoisy_readings: {gain_scheduler: {running_constant_force: forty}}\n',
+     "noisy_readings: gain_scheduler.running_constant_force: 'forty' is not a float"),
+    ('model: sagittal\nnoisy_readings: [1]\n', 'noisy_readings: must be a mapping'),
 ])
 def test_a_bad_tuning_file_is_refused_naming_it(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
                                                 text: str, problem: str) -> None:

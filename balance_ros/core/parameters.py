@@ -14,13 +14,14 @@ from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, Callable, TypeVar
 
 from balance_ros.core.control.safety import ControllerSettings
-from balance_ros.core.control.scheduling import SchedulerSettings
+from balance_ros.core.control.scheduling import scheduler_sensor_settings, SchedulerSettings
+from balance_ros.core.dynamics.profile import RobotProfile
 from balance_ros.core.dynamics.simulation import SimulatorSettings
 from balance_ros.core.errors import ConfigError
-from balance_ros.core.estimation.observer import EstimatorSettings
+from balance_ros.core.estimation.observer import EstimatorSettings, sensor_settings
 from balance_ros.core.io.interfaces import foot_wrench_topic, SUITE_TOPICS, WRENCH_STAMPED
 from balance_ros.core.io.recording import PlayerSettings, RecorderSettings
 from balance_ros.core.model.contact_robot import ContactRobot
@@ -70,39 +71,56 @@ def _same_type(value: Any, default: Any) -> bool:
     return type(value) is type(default)
 
 
-def model_tuning(robot: ContactRobot) -> dict[str, dict[str, Any]]:
-    """
-    Return the node parameter values measured for a model, by node: its tuning file's.
+NOISY_READINGS = 'noisy_readings'
+"""The tuning file's section of the values measured for noisy joint readings, by node."""
 
-    Empty without a tuning file.  The file names its ``model`` and, by node, parameters that are
-    not the model file's (``RobotSettings``); ConfigError naming the file for another model, an
-    unknown node or parameter, a value of the wrong type or one its settings refuse.
-    """
-    path = tuning_file(robot)
-    if not path.exists():
-        return {}
-    raw = checked_mapping(read_yaml(path, 'tuning'), str(path), ('model', ), tuple(NODE_SETTINGS))
-    if raw['model'] != robot.name:
-        raise ConfigError(f"{path}: tunes model {raw['model']!r}, not {robot.name!r}")
+
+def _tuned_nodes(raw: Any, where: str) -> dict[str, dict[str, Any]]:
+    """Check a tuning file's parameter values by node (ConfigError naming ``where``)."""
     common = {f.name for f in dataclasses.fields(RobotSettings)}
     tuning = {}
     for node, values in raw.items():
-        if node == 'model':
-            continue
         cls = NODE_SETTINGS[node]
         fields = {f.name: f for f in dataclasses.fields(cls) if f.name not in common}
-        checked_mapping(values, f'{path}: {node}', (), tuple(fields))
+        checked_mapping(values, f'{where}: {node}', (), tuple(fields))
         for name, value in values.items():
             default = fields[name].default
             if not _same_type(value, default):
-                raise ConfigError(f'{path}: {node}.{name}: {value!r} is not a '
+                raise ConfigError(f'{where}: {node}.{name}: {value!r} is not a '
                                   f'{type(default).__name__}')
         try:
             cls(**values)
         except ConfigError as exc:
-            raise ConfigError(f'{path}: {node}: {exc}') from exc
+            raise ConfigError(f'{where}: {node}: {exc}') from exc
         tuning[node] = dict(values)
     return tuning
+
+
+def model_tuning(robot: ContactRobot, noisy: bool = False) -> dict[str, dict[str, Any]]:
+    """
+    Return the node parameter values measured for a model, by node: its tuning file's.
+
+    With ``noisy``, those of its NOISY_READINGS section instead: the values measured for noisy
+    joint readings, which a robot profile's sensors take after the nodes' own rules for them
+    (:func:`sensor_node_settings`).  Empty without a tuning file (or section).  The file names its
+    ``model`` and, by node, parameters that are not the model file's (``RobotSettings``);
+    ConfigError naming the file for another model, an unknown node or parameter, a value of the
+    wrong type or one its settings refuse.
+    """
+    path = tuning_file(robot)
+    if not path.exists():
+        return {}
+    raw = checked_mapping(read_yaml(path, 'tuning'), str(path), ('model', ),
+                          (*NODE_SETTINGS, NOISY_READINGS))
+    if raw['model'] != robot.name:
+        raise ConfigError(f"{path}: tunes model {raw['model']!r}, not {robot.name!r}")
+    noisy_section = _tuned_nodes(
+        checked_mapping(raw.get(NOISY_READINGS, {}), f'{path}: {NOISY_READINGS}', (),
+                        tuple(NODE_SETTINGS)), f'{path}: {NOISY_READINGS}')
+    if noisy:
+        return noisy_section
+    return _tuned_nodes({node: values for node, values in raw.items()
+                         if node in NODE_SETTINGS}, str(path))
 
 
 def model_values(robot: ContactRobot, model_file: str) -> dict[str, dict[str, Any]]:
@@ -144,3 +162,25 @@ def node_settings(cls: type[T], node: str, robot: ContactRobot, model_file: str,
     fields = set(cls.__dataclass_fields__)
     merged = {**values[COMMON], **values[node], **overrides}
     return cls(**{name: value for name, value in merged.items() if name in fields})
+
+
+SENSOR_RULES: dict[str, Callable[[Any, RobotProfile], Any]] = {
+    'push_estimator': sensor_settings,
+    'gain_scheduler': scheduler_sensor_settings,
+}
+"""The nodes whose settings follow a robot profile's joint readings, and each one's rule."""
+
+
+def sensor_node_settings(cls: type[T], node: str, robot: ContactRobot, model_file: str,
+                         profile: RobotProfile) -> T:
+    """
+    Return a node's settings for the sensors of a robot profile.
+
+    The model's (:func:`node_settings`), set by the node's rule for the profile's readings
+    (SENSOR_RULES), then, for noisy readings, the values the model's tuning file measured for them
+    (:func:`model_tuning` with ``noisy``).
+    """
+    settings = SENSOR_RULES[node](node_settings(cls, node, robot, model_file), profile)
+    if not profile.noisy_readings:
+        return settings
+    return dataclasses.replace(settings, **model_tuning(robot, noisy=True).get(node, {}))

@@ -25,16 +25,17 @@ import sys
 import time
 
 from balance_ros.core.control.lqr_tables import upright_lqr_tables
-from balance_ros.core.control.scheduling import scheduler_sensor_settings, SchedulerSettings
 from balance_ros.core.dynamics.profile import load_profile
 from balance_ros.core.errors import BalanceError, ConfigError
-from balance_ros.core.estimation.observer import EstimatorSettings, sensor_settings
+from balance_ros.core.estimation.observer import EstimatorSettings
 from balance_ros.core.io import interfaces
 from balance_ros.core.io.recording import load_scenarios, scenario_header
 from balance_ros.core.io.run_analysis import read_run, RunRecord, RunSummary, summarize
 from balance_ros.core.model.contact_robot import ContactRobot, load_robot
 from balance_ros.core.model.push import PushKind
-from balance_ros.core.parameters import node_settings, table_path
+from balance_ros.core.parameters import (
+    NODE_SETTINGS, node_settings, sensor_node_settings, SENSOR_RULES, table_path,
+)
 from balance_ros.nodes.common import (
     EXECUTOR_VARIABLE, MATCHED_PUBLISHERS, MATCHED_SUBSCRIBERS, RELIABLE,
 )
@@ -273,27 +274,30 @@ def estimator_settings(model: str, profile: Path | None) -> EstimatorSettings:
     """
     Return the push estimator's settings for the sensors of a robot profile file.
 
-    As the offline chain sets them (``observer.sensor_settings``; the model's own for the ideal
-    robot, ``profile`` None).
+    As the offline chain sets them (``parameters.sensor_node_settings``; the model's own for the
+    ideal robot, ``profile`` None).
     """
     robot = load_robot(model_file(model))
-    exact = node_settings(EstimatorSettings, 'push_estimator', robot, str(robot.spec.path))
-    return exact if profile is None else sensor_settings(exact, load_profile(profile))
+    if profile is None:
+        return node_settings(EstimatorSettings, 'push_estimator', robot, str(robot.spec.path))
+    return sensor_node_settings(EstimatorSettings, 'push_estimator', robot, str(robot.spec.path),
+                                load_profile(profile))
 
 
 def sensor_parameters(model: str, profile: Path | None) -> dict[str, dict[str, object]]:
     """
     Return the parameters of the push estimator and gain scheduler for a profile's sensors.
 
-    By node: those that ``observer.sensor_settings`` and ``scheduling.scheduler_sensor_settings``
-    change for a robot profile file (none for the ideal robot).
+    By node: those that ``parameters.sensor_node_settings`` changes for a robot profile file (none
+    for the ideal robot).
     """
     robot = load_robot(model_file(model))
     changed: dict[str, dict[str, object]] = {}
-    for node, cls, adapt in (('push_estimator', EstimatorSettings, sensor_settings),
-                             ('gain_scheduler', SchedulerSettings, scheduler_sensor_settings)):
+    for node in SENSOR_RULES:
+        cls = NODE_SETTINGS[node]
         exact = node_settings(cls, node, robot, str(robot.spec.path))
-        noisy = exact if profile is None else adapt(exact, load_profile(profile))
+        noisy = exact if profile is None else sensor_node_settings(
+            cls, node, robot, str(robot.spec.path), load_profile(profile))
         changed[node] = {f.name: getattr(noisy, f.name) for f in fields(noisy)
                          if getattr(noisy, f.name) != getattr(exact, f.name)}
     return changed

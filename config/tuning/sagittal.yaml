@@ -17,3 +17,15 @@ gain_scheduler:
   # the bag's 20, 25 and 30 N releases: the no-push gains' hip torque swings within the period);
   # over 0.1 s (and 0.3 s), no release of 6-28 N did, both ways.
   release_blend: 0.1
+# Measured for noisy joint readings: a robot profile's sensors take these after the nodes' own
+# rules for them (parameters.sensor_node_settings; the rule for the scheduler sets no gate).
+noisy_readings:
+  gain_scheduler:
+    # The gate for noisy readings, whose filtered force rises over 40-50 ms and releases an
+    # impulse 0.16-0.18 s after it is seen (so a push is classified constant only 0.25 s after
+    # it is seen). Chosen by every single head push from standing under
+    # config/profiles/realistic.yaml on gain_tables/sagittal_delay1_*.json (README, "a noisy
+    # running gate"): with no gate constant pushes held to 17 / 18 N (forward / backward); 25 N
+    # holds them to 20 N, 30 and 35 N to 24 N both ways (35 N: 25 N backward), with the impulses
+    # forward as with none; 30 N keeps more of the impulses backward by the physical criterion.
+    running_constant_force: 30.0

@@ -26,19 +26,17 @@ from typing import Protocol
 from balance_ros.core.control.gain_table import GainTable
 from balance_ros.core.control.law import control_torque, foot_bounds
 from balance_ros.core.control.lqr_tables import upright_lqr
-from balance_ros.core.control.scheduling import (
-    GainScheduler, Schedule, scheduler_sensor_settings, SchedulerSettings,
-)
+from balance_ros.core.control.scheduling import GainScheduler, Schedule, SchedulerSettings
 from balance_ros.core.dynamics.profile import NOMINAL, RobotProfile
 from balance_ros.core.dynamics.simulation import Simulation, SimulatorSettings
-from balance_ros.core.estimation.observer import EstimatorSettings, PushEstimator, sensor_settings
+from balance_ros.core.estimation.observer import EstimatorSettings, PushEstimator
 from balance_ros.core.io.interfaces import PushEstimate, PushWrench
 from balance_ros.core.io.recording import load_push_schedule, PushRequest
 from balance_ros.core.io.run_analysis import RunRecord
 from balance_ros.core.model.contact_robot import ContactRobot, Phase
 from balance_ros.core.model.push import direction_vector, Push, PushKind
 from balance_ros.core.optimization.evaluation import SETTLE_DRIFT, SETTLE_VELOCITY, SETTLE_WINDOW
-from balance_ros.core.parameters import node_settings
+from balance_ros.core.parameters import node_settings, sensor_node_settings
 import numpy as np
 
 
@@ -184,12 +182,12 @@ def suite_scheduler(robot: ContactRobot, impulse_table: GainTable, constant_tabl
     Return the suite's gain scheduler on these tables.
 
     With the model's settings set for ``profile``'s sensors
-    (:func:`scheduling.scheduler_sensor_settings`) unless ``settings``.
+    (:func:`parameters.sensor_node_settings`) unless ``settings``.
     """
     return GainScheduler(
-        robot, settings or scheduler_sensor_settings(
-            node_settings(SchedulerSettings, 'gain_scheduler', robot, str(robot.spec.path)),
-            profile), impulse_table, constant_table)
+        robot, settings or sensor_node_settings(SchedulerSettings, 'gain_scheduler', robot,
+                                                str(robot.spec.path), profile),
+        impulse_table, constant_table)
 
 
 def run_closed_loop(
@@ -203,8 +201,8 @@ def run_closed_loop(
 
     Every node's settings are the model's (:func:`parameters.node_settings`, as the generated
     parameter files give them), the estimator's and scheduler's set for the profile's sensors
-    (:func:`observer.sensor_settings`, :func:`scheduling.scheduler_sensor_settings`, as
-    ``tools.demo.run_scenario`` sets the nodes); ``estimator`` and ``scheduler`` replace those two.
+    (:func:`parameters.sensor_node_settings`, as ``tools.demo.run_scenario`` sets the nodes);
+    ``estimator`` and ``scheduler`` replace those two.
     The simulated robot is ``profile``'s (the simulator node's ``profile`` parameter); the traces
     are what its sensors read.
     """
@@ -226,8 +224,8 @@ def run_policy_loop(robot: ContactRobot, policy: SchedulePolicy, requests: tuple
     model_file = str(robot.spec.path)
     sim = Simulation(robot, node_settings(SimulatorSettings, 'simulator', robot, model_file),
                      profile)
-    push_estimator = PushEstimator(robot, estimator or sensor_settings(node_settings(
-        EstimatorSettings, 'push_estimator', robot, model_file), profile))
+    push_estimator = PushEstimator(robot, estimator or sensor_node_settings(
+        EstimatorSettings, 'push_estimator', robot, model_file, profile))
     for request in requests:
         sim.request(request.stamp_ns * 1e-9, request.force, request.torque)
     times, positions, velocities, true_positions, true_velocities, torques = [], [], [], [], [], []

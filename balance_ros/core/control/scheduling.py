@@ -81,8 +81,9 @@ def scheduler_sensor_settings(settings: SchedulerSettings,
     Return ``settings`` for the joint readings of a robot profile.
 
     For noisy readings no running gate (``running_constant_force`` 0: their filtered force rises
-    over 40-50 ms, so every strong impulse would run on constant gains meanwhile) and
-    NOISY_IMPULSE_HOLD.  Unchanged for exact readings.
+    over 40-50 ms, so a model's gate for exact readings runs strong impulses on constant gains
+    for longer; a model's gate measured for noisy readings is its tuning file's,
+    ``parameters.sensor_node_settings``) and NOISY_IMPULSE_HOLD.  Unchanged for exact readings.
     """
     if not profile.noisy_readings:
         return settings

@@ -38,8 +38,10 @@ are learnt (``tare_time``); the offsets are subtracted, and the thresholds rise 
 (``onset_sigmas``).
 Pushes are classified with onset/release hysteresis: one that ends within
 ``impulse_max_duration`` of its onset is an impulse, sized by its integrated impulse; a longer
-one is a constant push, sized by its current force, which ends once that force has stayed below
-the release for ``release_dwell``.  The direction is that of the horizontal
+one is a constant push, sized by its current force.  A push ends once its force has stayed below
+the release for ``release_dwell``; an impulse is reported ended from its first sample below it,
+and a force back above the onset threshold within the dwell goes on with it (a weak constant push's
+dip).  The direction is that of the horizontal
 vector that gives the size (0 forward, clockwise from above positive): any direction, ±π/2 for
 the lateral model.
 
@@ -139,8 +141,10 @@ class EstimatorSettings(RobotSettings):
         POSITIVE, dynamic=True)
     release_dwell: float = setting(
         0.0,
-        'a constant push ends once its force has stayed below the release threshold this long '
-        "(s): the noise's dips do not end it (0: at once)", NON_NEGATIVE, dynamic=True)
+        'a push ends once its force has stayed below the release threshold this long (s): the '
+        "noise's dips do not end it (0: at once); one that went below it within "
+        'impulse_max_duration of its onset is reported as that ended impulse meanwhile, and goes '
+        'on only if its force comes back above the onset threshold', NON_NEGATIVE, dynamic=True)
     max_gap: float = setting(
         0.1,
         'longest time (s) between two updates; after a longer gap (or a jump back in time) the '
@@ -182,7 +186,10 @@ as it ended, and forgotten."""
 NOISY_RELEASE_DWELL = 0.1
 """release_dwell (s) for noisy joint readings: under the realistic profile the filtered force of
 a 4–5 N push dips below the 2.5 N release for up to 77–96 ms at a time; at once, such a push was
-ended by a dip and what remained of it taken for an impulse, whose gains were held."""
+ended by a dip and what remained of it taken for an impulse, whose gains were held.  A dip within
+impulse_max_duration of the onset ended a 6 N push as two impulses (the rest was tared away, and
+the push read 91 % low) on the constant gains of the noisy running gate
+(config/tuning/sagittal.yaml), so an impulse's end waits for the dwell too."""
 
 
 def sensor_settings(settings: EstimatorSettings, profile: RobotProfile) -> EstimatorSettings:
@@ -710,7 +717,8 @@ class PushEstimator:
 
     def _forget_push(self) -> None:
         self._onset: float | None = None
-        self._quiet_since: float | None = None  # since when a constant push has been below release
+        self._quiet_since: float | None = None  # since when the running push has been quiet
+        self._ending: _Impulse | None = None  # the impulse a quiet push is, within its dwell
         self._start_impulse = np.zeros(3)  # impulse integral at the last quiet sample
         self._start_stamp = 0.0  # and its stamp
         self._last_impulse: _Impulse | None = None
@@ -759,18 +767,24 @@ class PushEstimator:
             elif force >= scale * st.onset_threshold:
                 self._onset, self._last_impulse = stamp, None
                 self._fit.reset()
-        elif force < scale * st.release_threshold:
-            impulsive = stamp - self._onset <= st.impulse_max_duration + STAMP_RESOLUTION
+        elif force < scale * (st.onset_threshold if self._ending is not None
+                              else st.release_threshold):
             if self._quiet_since is None:
                 self._quiet_since = stamp
-            if impulsive:
-                size, self._direction = _size_direction(self._push_impulse(stamp))
-                self._last_impulse = _Impulse(self._onset, size, self._height, self._direction)
-            if impulsive or stamp - self._quiet_since >= st.release_dwell - STAMP_RESOLUTION:
+                if stamp - self._onset <= st.impulse_max_duration + STAMP_RESOLUTION:
+                    size, direction = _size_direction(self._push_impulse(stamp))
+                    self._ending = _Impulse(self._onset, size, self._height, direction)
+            if stamp - self._quiet_since >= st.release_dwell - STAMP_RESOLUTION:
+                if self._ending is not None:
+                    self._last_impulse, self._direction = self._ending, self._ending.direction
                 self._onset, self._start_impulse, self._start_stamp = None, obs.impulse, stamp
-                self._quiet_since = None
+                self._quiet_since = self._ending = None
         else:
-            self._quiet_since = None
+            self._quiet_since = self._ending = None
+        if self._ending is not None:
+            ending = self._ending
+            return PushEstimate(stamp, PushKind.IMPULSE, ending.size, ending.height,
+                                ending.direction, 0.0, ending.size, stamp - ending.onset)
         if self._onset is None:
             self._force_offset.learn(obs.push_force, dt)
             self._torque_offset.learn(obs.tau_ext, dt)
