@@ -11,7 +11,7 @@ from pathlib import Path
 
 from balance_ros.core.control.gain_table import GainTable, load_table
 from balance_ros.core.control.lqr_tables import upright_lqr_tables
-from balance_ros.core.control.scheduling import GainScheduler, Schedule, SchedulerSettings
+from balance_ros.core.control.scheduling import GainScheduler, SchedulerSettings, TableSchedule
 from balance_ros.core.errors import ConfigError, TableError
 from balance_ros.core.io.interfaces import PushEstimate
 from balance_ros.core.model.contact_robot import ContactRobot
@@ -48,7 +48,7 @@ def _estimate(stamp: float, kind: PushKind | None, size: float = 0.0, height: fl
     return PushEstimate(stamp, kind, size, height, direction, force, size, elapsed)
 
 
-def _assert_lookup(schedule: Schedule, table: GainTable, size: float, height: float,
+def _assert_lookup(schedule: TableSchedule, table: GainTable, size: float, height: float,
                    direction: float) -> None:
     expected = table.lookup(size, height, direction)
     assert schedule.kind is table.kind
@@ -105,7 +105,7 @@ def test_a_weak_running_push_is_served_as_constant_until_its_force_exceeds_the_g
     impulse, constant = tables[PushKind.IMPULSE], tables[PushKind.CONSTANT]
     onset = 1.0
 
-    def running(stamp: float, force: float, start: float = onset) -> Schedule:
+    def running(stamp: float, force: float, start: float = onset) -> TableSchedule:
         return scheduler.schedule(_estimate(stamp, PushKind.IMPULSE, max(force * 0.1, 0.2), 1.2,
                                             math.pi, force=force, elapsed=stamp - start))
 

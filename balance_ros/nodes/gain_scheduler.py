@@ -17,7 +17,7 @@ from __future__ import annotations
 
 
 from balance_ros.core.control.gain_table import load_table
-from balance_ros.core.control.scheduling import GainScheduler, Schedule, SchedulerSettings
+from balance_ros.core.control.scheduling import GainScheduler, SchedulerSettings, TableSchedule
 from balance_ros.core.errors import BalanceError, ConfigError
 from balance_ros.core.io import interfaces
 from balance_ros.core.io.interfaces import PushEstimate
@@ -89,7 +89,7 @@ class GainSchedulerNode(Node):
             diagnostics.clear('not recovering')
         self._publish(schedule, estimate.stamp)
 
-    def _publish(self, schedule: Schedule, stamp: float) -> None:
+    def _publish(self, schedule: TableSchedule, stamp: float) -> None:
         """Gains, then the desired state stamped ``stamp`` (s)."""
         gains, desired, efforts = self._scheduler.in_command_order(schedule)
         message = Float64MultiArray()

@@ -26,7 +26,7 @@ from typing import Protocol
 from balance_ros.core.control.gain_table import GainTable
 from balance_ros.core.control.law import control_torque, foot_bounds
 from balance_ros.core.control.lqr_tables import upright_lqr
-from balance_ros.core.control.scheduling import GainScheduler, Schedule, SchedulerSettings
+from balance_ros.core.control.scheduling import GainScheduler, SchedulerSettings, TableSchedule
 from balance_ros.core.dynamics.profile import NOMINAL, RobotProfile
 from balance_ros.core.dynamics.simulation import Simulation, SimulatorSettings
 from balance_ros.core.estimation.observer import EstimatorSettings, PushEstimator
@@ -106,17 +106,17 @@ class SchedulePolicy(Protocol):
     The gains, desired state and efforts for the next period.
     """
 
-    def rest(self) -> Schedule:
+    def rest(self) -> TableSchedule:
         """Return the schedule of the first period, before any estimate."""
 
-    def schedule(self, estimate: PushEstimate) -> Schedule:
+    def schedule(self, estimate: PushEstimate) -> TableSchedule:
         """Return the schedule for the period after this estimate's."""
 
 
 class FixedGains:
     """One schedule whatever the estimate."""
 
-    def __init__(self, fixed: Schedule) -> None:
+    def __init__(self, fixed: TableSchedule) -> None:
         self.fixed = fixed
 
     @classmethod
@@ -128,13 +128,13 @@ class FixedGains:
         """
         gains, efforts, stable = upright_lqr(robot)
         return cls(
-            Schedule(gains, np.zeros(robot.nx), efforts, PushKind.IMPULSE, 0.0,
-                     robot.head_height(), 0.0, (), stable, stable, 'fixed upright LQR'))
+            TableSchedule(gains, np.zeros(robot.nx), efforts, PushKind.IMPULSE, 0.0,
+                          robot.head_height(), 0.0, (), stable, stable, 'fixed upright LQR'))
 
-    def rest(self) -> Schedule:
+    def rest(self) -> TableSchedule:
         return self.fixed
 
-    def schedule(self, estimate: PushEstimate) -> Schedule:
+    def schedule(self, estimate: PushEstimate) -> TableSchedule:
         return self.fixed
 
 
@@ -152,10 +152,10 @@ class Oracle:
         self.lead = scheduler.model.spec.control_period
         """A schedule applies one period after its estimate's stamp."""
 
-    def rest(self) -> Schedule:
+    def rest(self) -> TableSchedule:
         return self.scheduler.rest()
 
-    def schedule(self, estimate: PushEstimate) -> Schedule:
+    def schedule(self, estimate: PushEstimate) -> TableSchedule:
         return self.scheduler.schedule(true_estimate(self.push, estimate.stamp + self.lead))
 
 

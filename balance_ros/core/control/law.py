@@ -15,9 +15,24 @@ centre of pressure on the sole.  ``foot_load`` is that normal force over body we
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+
+
+@dataclass(frozen=True)
+class Schedule:
+    """
+    Gains K (nu × nx), desired state x_d (nx,) and desired efforts u_d (nu,), in model order.
+
+    What the control law runs (:func:`control_torque`).
+    """
+
+    gains: np.ndarray
+    desired: np.ndarray
+    efforts: np.ndarray
+
 
 ArrayLike = Any
 MinMax = Callable[[ArrayLike, ArrayLike], ArrayLike]

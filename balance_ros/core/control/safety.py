@@ -79,7 +79,7 @@ import math
 from typing import Any
 
 from balance_ros.core.control.gain_table import GainTable
-from balance_ros.core.control.law import control_torque, foot_bounds
+from balance_ros.core.control.law import control_torque, foot_bounds, Schedule
 from balance_ros.core.errors import ConfigError, TableError
 from balance_ros.core.io.interfaces import parse_gain_labels, parse_stamp_label
 from balance_ros.core.model.contact_robot import ContactRobot
@@ -207,15 +207,6 @@ class Output:
 
     command: np.ndarray | None
     events: tuple[Event, ...] = ()
-
-
-@dataclass(frozen=True)
-class Schedule:
-    """Gains K (nu × nx), desired state x_d (nx,) and desired efforts u_d (nu,), in model order."""
-
-    gains: np.ndarray
-    desired: np.ndarray
-    efforts: np.ndarray
 
 
 def _finite(values: Sequence[float], what: str) -> np.ndarray:

@@ -19,6 +19,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 from balance_ros.core.control.gain_table import GainTable
+from balance_ros.core.control.law import Schedule
 from balance_ros.core.dynamics.profile import RobotProfile
 from balance_ros.core.errors import ConfigError, TableError
 from balance_ros.core.io.interfaces import PushEstimate
@@ -91,16 +92,9 @@ def scheduler_sensor_settings(settings: SchedulerSettings,
 
 
 @dataclass(frozen=True)
-class Schedule:
-    """
-    Gains K (nu × nx), desired state x_d (nx,) and desired efforts u_d (nu,).
+class TableSchedule(Schedule):
+    """A schedule (K, x_d, u_d) for a push, and how it was found in the tables."""
 
-    For a push (model joint order), and how they were found.
-    """
-
-    gains: np.ndarray
-    desired: np.ndarray
-    efforts: np.ndarray
     kind: PushKind
     size: float
     height: float
@@ -144,7 +138,7 @@ class GainScheduler:
         self._ended: tuple[
             float, float] | None = None  # (onset, first stamp seen ended) of the kept impulse
         self._running: tuple[float, bool] | None = None  # (onset, force exceeded the gate)
-        self._release: tuple[Schedule, float | None] | None = None
+        self._release: tuple[TableSchedule, float | None] | None = None
         """A constant push's last schedule and the first stamp seen after its end (None before)."""
 
     @property
@@ -169,11 +163,11 @@ class GainScheduler:
         return GainScheduler(self.model, replace(self.settings, running_constant_force=0.0),
                              self._tables[PushKind.IMPULSE], self._tables[PushKind.CONSTANT])
 
-    def rest(self, reason: str = 'no push') -> Schedule:
+    def rest(self, reason: str = 'no push') -> TableSchedule:
         """Return the no-push schedule: the impulse table at size 0."""
         return self._lookup(PushKind.IMPULSE, 0.0, self.settings.rest_height, 0.0, reason)
 
-    def schedule(self, estimate: PushEstimate) -> Schedule:
+    def schedule(self, estimate: PushEstimate) -> TableSchedule:
         """
         Return the schedule for an estimate, taken in arrival order.
 
@@ -188,7 +182,7 @@ class GainScheduler:
         self._stamp = estimate.stamp
         return self._released(estimate, self._chosen(estimate))
 
-    def _chosen(self, estimate: PushEstimate) -> Schedule:
+    def _chosen(self, estimate: PushEstimate) -> TableSchedule:
         """Return the table schedule for an estimate (before any release blend)."""
         if estimate.kind is None:
             self._ended = None
@@ -212,7 +206,7 @@ class GainScheduler:
             return self.rest('impulse hold expired')
         return self._at(PushKind.IMPULSE, estimate, f'last impulse held ({left:.2f} s left)')
 
-    def _released(self, estimate: PushEstimate, chosen: Schedule) -> Schedule:
+    def _released(self, estimate: PushEstimate, chosen: TableSchedule) -> TableSchedule:
         """
         Return ``chosen``, or within ``release_blend`` of a constant push's end a blend.
 
@@ -234,7 +228,7 @@ class GainScheduler:
         if not 0 <= weight < 1:
             self._release = None
             return chosen
-        return Schedule(
+        return TableSchedule(
             (1.0 - weight) * last.gains + weight * chosen.gains,
             (1.0 - weight) * last.desired + weight * chosen.desired,
             (1.0 - weight) * last.efforts + weight * chosen.efforts, chosen.kind, chosen.size,
@@ -253,11 +247,12 @@ class GainScheduler:
             self._running = (onset, True)
         return not self._running[1]
 
-    def _at(self, kind: PushKind, estimate: PushEstimate, reason: str) -> Schedule:
+    def _at(self, kind: PushKind, estimate: PushEstimate, reason: str) -> TableSchedule:
         return self._lookup(kind, estimate.size, estimate.height, estimate.direction, reason)
 
     def _lookup(self, kind: PushKind, size: float, height: float, direction: float,
-                reason: str) -> Schedule:
+                reason: str) -> TableSchedule:
         found = self._tables[kind].lookup(size, height, direction)
-        return Schedule(found.gains, found.desired, found.u_desired, kind, size, height, direction,
-                        found.clamped, found.recovered_paper, found.recovered_physical, reason)
+        return TableSchedule(found.gains, found.desired, found.u_desired, kind, size, height,
+                             direction, found.clamped, found.recovered_paper,
+                             found.recovered_physical, reason)
