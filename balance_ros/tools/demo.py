@@ -25,7 +25,7 @@ import sys
 import time
 
 from balance_ros.core.control.lqr_tables import upright_lqr_tables
-from balance_ros.core.dynamics.profile import load_profile
+from balance_ros.core.dynamics.profile import load_profile, NOMINAL, RobotProfile
 from balance_ros.core.errors import BalanceError, ConfigError
 from balance_ros.core.estimation.observer import EstimatorSettings
 from balance_ros.core.io import interfaces
@@ -278,10 +278,13 @@ def estimator_settings(model: str, profile: Path | None) -> EstimatorSettings:
     ideal robot, ``profile`` None).
     """
     robot = load_robot(model_file(model))
-    if profile is None:
-        return node_settings(EstimatorSettings, 'push_estimator', robot, str(robot.spec.path))
     return sensor_node_settings(EstimatorSettings, 'push_estimator', robot, str(robot.spec.path),
-                                load_profile(profile))
+                                _robot_profile(profile))
+
+
+def _robot_profile(profile: Path | None) -> RobotProfile:
+    """Return a robot profile file's profile, or the ideal robot's for None."""
+    return NOMINAL if profile is None else load_profile(profile)
 
 
 def sensor_parameters(model: str, profile: Path | None) -> dict[str, dict[str, object]]:
@@ -292,12 +295,12 @@ def sensor_parameters(model: str, profile: Path | None) -> dict[str, dict[str, o
     for the ideal robot).
     """
     robot = load_robot(model_file(model))
+    sensors = _robot_profile(profile)
     changed: dict[str, dict[str, object]] = {}
     for node in SENSOR_RULES:
         cls = NODE_SETTINGS[node]
         exact = node_settings(cls, node, robot, str(robot.spec.path))
-        noisy = exact if profile is None else sensor_node_settings(
-            cls, node, robot, str(robot.spec.path), load_profile(profile))
+        noisy = sensor_node_settings(cls, node, robot, str(robot.spec.path), sensors)
         changed[node] = {f.name: getattr(noisy, f.name) for f in fields(noisy)
                          if getattr(noisy, f.name) != getattr(exact, f.name)}
     return changed

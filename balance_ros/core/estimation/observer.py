@@ -679,6 +679,11 @@ class _Impulse:
     height: float
     direction: float
 
+    def estimate(self, stamp: float) -> PushEstimate:
+        """Return the estimate that reports this impulse at ``stamp`` (s), after it."""
+        return PushEstimate(stamp, PushKind.IMPULSE, self.size, self.height, self.direction, 0.0,
+                            self.size, stamp - self.onset)
+
 
 class PushEstimator:
     """
@@ -782,9 +787,7 @@ class PushEstimator:
         else:
             self._quiet_since = self._ending = None
         if self._ending is not None:
-            ending = self._ending
-            return PushEstimate(stamp, PushKind.IMPULSE, ending.size, ending.height,
-                                ending.direction, 0.0, ending.size, stamp - ending.onset)
+            return self._ending.estimate(stamp)
         if self._onset is None:
             self._force_offset.learn(obs.push_force, dt)
             self._torque_offset.learn(obs.tau_ext, dt)
@@ -794,8 +797,7 @@ class PushEstimator:
             kept = self._last_impulse
             if kept is None:
                 return PushEstimate(stamp, None, 0.0, self._height, self._direction, 0.0, 0.0, 0.0)
-            return PushEstimate(stamp, PushKind.IMPULSE, kept.size, kept.height, kept.direction,
-                                0.0, kept.size, stamp - kept.onset)
+            return kept.estimate(stamp)
         self._fit.add(q, obs.reading_force - self._force_offset.value,
                       obs.lagged_force - self._force_offset.value,
                       obs.tau_ext - self._torque_offset.value)
