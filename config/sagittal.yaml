@@ -61,6 +61,7 @@ torque_controller:
     schedule_timeout: 0.5  # [dynamic] lockstep: wall seconds to wait for the schedule of the previous joint state and each foot's wrench of its own stamp before commanding with the newest held (default 0.05)
     schedule_age_periods: 10  # [dynamic] realtime: a schedule stamped more than this many control periods before the joint state is stale; the startup (no-push) schedule is used instead
     cop_margin: 0.95  # [dynamic] each foot's joints are clipped to this margin x min(effort limit, sole lever x the foot's measured normal force)
+    predict_foot_load: false  # clip on the lower of each foot's measured normal force and the one the command will leave (its load response at the upright posture x the change from the previous command)
     foot_load_timeout: 5  # [dynamic] a foot wrench stamped more than this many control periods from the joint state is stale
     stale_foot_load: 0.5  # [dynamic] while a foot's wrench is stale, its clip assumes this fraction of its upright normal force (never more than its last valid one)
     fallback: damping  # [dynamic] command while joint states are stale: 'damping' or 'zero'

@@ -15,6 +15,7 @@ from balance_ros.core.control.closed_loop import (
 )
 from balance_ros.core.control.gain_table import GainTable, load_table
 from balance_ros.core.control.lqr_tables import upright_lqr_tables
+from balance_ros.core.control.safety import ControllerSettings
 from balance_ros.core.control.scheduling import SchedulerSettings
 from balance_ros.core.dynamics.profile import NOMINAL
 from balance_ros.core.io.interfaces import PushWrench
@@ -71,6 +72,30 @@ def test_a_released_constant_push_keeps_the_centre_of_pressure_on_the_sole(
         assert run.fall is None
         held[blend] = run.foot_ok
     assert held == {settings.release_blend: True, 0.0: False}
+
+
+def test_3d_chain_clips_on_the_loads_its_commands_leave(repo_root: Path) -> None:
+    """
+    A 16 N constant head push forward on the 3-D tables: the feet hold by the physical criterion.
+
+    With the model's ``predict_foot_load`` (config/tuning/3d.yaml). On the measured loads alone,
+    the first constant gains jump the knees' and hips' efforts, which unload both feet within the
+    period while the ankles sit at their clip on the load before, and a centre of pressure passes
+    a sole's end (3 ms into the push).
+    """
+    model = robot('3d')
+    tables = [load_table(repo_root / 'gain_tables' / f'3d_{k}.json', model)
+              for k in ('impulse', 'constant')]
+    requests = (PushRequest.of(int(0.2e9), PushWrench(16.0, model.head_height(), 0.0)),)
+    settings = node_settings(ControllerSettings, 'torque_controller', model, str(model.spec.path))
+    assert settings.predict_foot_load
+    held = {}
+    for predict in (True, False):
+        run = run_policy_loop(model, suite_scheduler(model, *tables), requests, 1.0,
+                              controller=replace(settings, predict_foot_load=predict))
+        assert run.fall is None
+        held[predict] = run.foot_ok
+    assert held == {True: True, False: False}
 
 
 def test_a_push_beyond_the_tables_topples_the_robot(sagittal_model: RobotModel,

@@ -73,6 +73,32 @@ def test_feet_bear_the_weight_at_rest(case: ModelCase) -> None:
     np.testing.assert_allclose(up.efforts[unsprung], expected[unsprung], rtol=1e-9, atol=1e-9)
 
 
+def test_load_response_gives_the_loads_an_effort_change_leaves(case: ModelCase) -> None:
+    """
+    Upright, each foot's normal force under changed efforts is its load response's prediction.
+
+    (the constrained dynamics at a fixed state, solved again), for a change of every effort. The
+    sagittal model's straight upright posture gives a zero response (no effort accelerates its
+    mass vertically there); the lateral knees' forces and the 3-D bent knees move the loads.
+    """
+    r = robot(case.name)
+    statics = Statics(r)
+    up = statics.upright
+    response = statics.dynamics.load_response(up.state, up.efforts)
+    assert response.shape == (len(r.contacts), r.nu)
+
+    def normals(efforts: np.ndarray) -> np.ndarray:
+        tau = statics.dynamics.generalized_force(up.state.q, up.state.v, efforts, np.zeros(3),
+                                                 None)
+        _, _, wrenches = statics.dynamics.solve(up.state, tau)
+        return np.array([wrenches[c.name][2] for c in r.contacts])
+
+    change = np.random.default_rng(7).uniform(-5.0, 5.0, r.nu)
+    np.testing.assert_allclose(normals(up.efforts + change),
+                               normals(up.efforts) + response @ change, rtol=1e-9, atol=1e-6)
+    assert (np.abs(response @ change).max() > 0.1) == (case.name != 'sagittal')
+
+
 def test_constraints_hold_over_a_pushed_rollout(case: ModelCase) -> None:
     """
     Under the upright LQR and a push.

@@ -134,18 +134,18 @@ def test_3d_model_recovers_mirror_images_alike() -> None:
     """
     The upright LQR recovers an impulse exactly where it recovers its mirror image.
 
-    Just inside and outside its boundary at 3π/8 (6.0 N·s, measured by the benchmark): what lets
-    the benchmark measure one half of the circle.
+    Just inside and outside its boundary at 3π/8 (6.5 N·s, measured by the benchmark with the
+    model's clip on the coming load): what lets the benchmark measure one half of the circle.
     """
     bench = load_contact_bench(REPO / 'config' / 'optimize_3d.yaml', with_tables=False)
     lqr = bench.controllers['lqr_upright']
-    for size in (6.0, 6.25):
+    for size in (6.5, 6.75):
         verdicts = {recovers(bench, lqr, Push(PushKind.IMPULSE, size, bench.head, sign * 3 *
                                               math.pi / 8), 'physical') for sign in (1, -1)}
         assert len(verdicts) == 1, size
-    assert recovers(bench, lqr, Push(PushKind.IMPULSE, 6.0, bench.head, 3 * math.pi / 8),
+    assert recovers(bench, lqr, Push(PushKind.IMPULSE, 6.5, bench.head, 3 * math.pi / 8),
                     'physical')
-    assert not recovers(bench, lqr, Push(PushKind.IMPULSE, 6.25, bench.head, 3 * math.pi / 8),
+    assert not recovers(bench, lqr, Push(PushKind.IMPULSE, 6.75, bench.head, 3 * math.pi / 8),
                         'physical')
 
 

@@ -8,7 +8,7 @@ import math
 from pathlib import Path
 
 from balance_ros.core.control.gain_table import GainTable, load_table
-from balance_ros.core.control.law import control_torque, foot_bounds
+from balance_ros.core.control.law import control_torque, foot_bounds, FootClip, Schedule
 from balance_ros.core.control.lqr_tables import upright_lqr_tables
 from balance_ros.core.control.safety import (
     Cleared, ControllerSettings, DESIRED_REJECTED, FOOT_STALE, GAINS_REJECTED, guard_torque,
@@ -228,6 +228,29 @@ def test_startup_schedule_rejects_another_state_order(sagittal: ContactRobot,
         table, states=('hip.position', 'ankle.position', 'ankle.velocity', 'hip.velocity'))
     with pytest.raises(TableError, match='state order'):
         startup_schedule(swapped, sagittal)
+
+
+def test_foot_clip_bounds_a_command_by_the_load_it_leaves() -> None:
+    """
+    With a load response, a foot's joint is clipped on the lower of its measured load and the one.
+
+    The command leaves, never on a higher one; without a response, or a previous command, on the
+    measured load.
+    """
+    limit, levers = np.array([100.0, 100.0]), np.array([[0.1, 0.0]])  # effort 0 tips the foot
+    schedule = Schedule(np.eye(2), np.zeros(2), np.zeros(2))  # u = -x
+    state, normals, previous = np.array([-30.0, -50.0]), np.array([200.0]), np.zeros(2)
+    unloading = np.array([[0.0, -0.5]])  # each N m of effort 1 unloads the foot by 0.5 N
+    measured = [0.95 * 0.1 * 200.0, 50.0]
+    assert FootClip(limit, levers, 0.95).command(schedule, state, normals,
+                                                 previous) == pytest.approx(measured)
+    # effort 1 at 50 leaves 175 N: the foot's joint gets 0.95 x 0.1 x 175
+    assert FootClip(limit, levers, 0.95, unloading).command(
+        schedule, state, normals, previous) == pytest.approx([0.95 * 0.1 * 175.0, 50.0])
+    assert FootClip(limit, levers, 0.95, -unloading).command(
+        schedule, state, normals, previous) == pytest.approx(measured)
+    assert FootClip(limit, levers, 0.95, unloading).command(
+        schedule, state, normals, None) == pytest.approx(measured)
 
 
 # --- the controller ------------------------------------------------------------------------------

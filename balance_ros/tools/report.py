@@ -262,7 +262,8 @@ def lateral_trajectories_figure(bench: ContactBench, kind: PushKind, sizes: tupl
         gains, desired, effort = bench.controllers['scheduled'](push)
         run = run_contact_loop(dynamics, gains, desired, effort,
                                force_profile([push], robot.spec.control_period, periods),
-                               robot.push_point(push.height), upright, bench.cop_margin)
+                               robot.push_point(push.height), upright, bench.cop_margin,
+                               bench.load_response)
         verdict = judge_contact_run(robot, run)
         lifts = sum(event.startswith('lift_off') for _, event in run.events)
         label = f'{size:g} {UNITS[kind]}' + ('' if verdict.paper else

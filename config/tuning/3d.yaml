@@ -11,3 +11,11 @@ gain_scheduler:
   # 13, 12, 13, 23 N. Every impulse figure was the same at all three (9.75 to 10.5 N·s). Higher
   # values were not tried.
   running_constant_force: 30.0
+torque_controller:
+  # Clip each foot's joints on the lower of its measured normal force and the one the command
+  # will leave (README, the fall boundary). Without it the chain broke the physical criterion by a
+  # centre of pressure past a sole for 1 ms, 3 ms into a constant push: its first constant gains
+  # jumped the knees' and hips' efforts, which unloaded both feet by 9 % within the period, while
+  # the ankles sat at their clip on the load measured before (16 N forward at the head: ankle
+  # 23.1 N m against a sole that then carried 22.3 N m).
+  predict_foot_load: true

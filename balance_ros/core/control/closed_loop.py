@@ -24,8 +24,8 @@ from pathlib import Path
 from typing import Protocol
 
 from balance_ros.core.control.gain_table import GainTable
-from balance_ros.core.control.law import control_torque, foot_bounds
 from balance_ros.core.control.lqr_tables import upright_lqr
+from balance_ros.core.control.safety import ControllerSettings, foot_clip
 from balance_ros.core.control.scheduling import GainScheduler, SchedulerSettings, TableSchedule
 from balance_ros.core.dynamics.profile import NOMINAL, RobotProfile
 from balance_ros.core.dynamics.simulation import Simulation, SimulatorSettings
@@ -214,12 +214,13 @@ def run_closed_loop(
 def run_policy_loop(robot: ContactRobot, policy: SchedulePolicy, requests: tuple[PushRequest, ...],
                     duration: float, cop_margin: float = 0.95,
                     estimator: EstimatorSettings | None = None, profile: RobotProfile = NOMINAL,
-                    ) -> ClosedLoopRun:
+                    controller: ControllerSettings | None = None) -> ClosedLoopRun:
     """
     :func:`run_closed_loop` with ``policy``.
 
     As the scheduling step (the estimator still runs and its estimates are the policy's input and
-    the run's ``estimated_force``).
+    the run's ``estimated_force``). The clip is the torque controller's (``safety.foot_clip`` with
+    ``cop_margin``), whose ``predict_foot_load`` is the model's parameter, or ``controller``'s.
     """
     model_file = str(robot.spec.path)
     sim = Simulation(robot, node_settings(SimulatorSettings, 'simulator', robot, model_file),
@@ -231,17 +232,18 @@ def run_policy_loop(robot: ContactRobot, policy: SchedulePolicy, requests: tuple
     times, positions, velocities, true_positions, true_velocities, torques = [], [], [], [], [], []
     phases, events = [], []
     pushes, moments, estimates, outputs = [], [], [], []
-    levers = robot.foot_levers()
+    controller = controller or node_settings(ControllerSettings, 'torque_controller', robot,
+                                             model_file)
+    clip = foot_clip(robot, cop_margin, controller.predict_foot_load)
+    previous = None
     foot_ok = True
     sample = sim.sample()
     schedule = policy.rest()
     while sample.time < duration - 1e-9 and sample.fall is None:
         readings = [sample.reactions[c.name] for c in robot.contacts]
         state = np.concatenate([sample.position, sample.velocity])
-        bounds = foot_bounds(robot.effort_limit, levers, np.array([r.normal for r in readings]),
-                             cop_margin)
-        tau = control_torque(schedule.gains, state, schedule.desired, bounds,
-                             desired_effort=schedule.efforts)
+        tau = clip.command(schedule, state, np.array([r.normal for r in readings]), previous)
+        previous = tau
         estimate = push_estimator.update(sample.time, sample.position, sample.velocity,
                                          sample.effort,
                                          [np.concatenate([r.force, r.moment]) for r in readings])

@@ -3,8 +3,10 @@ Closed-loop runs of u = clip(u_d − K(x − x_d)) on a robot standing on its fe
 
 The controller holds its efforts over each control period; physics runs at the model file's
 ``physics_dt`` through :class:`ContactDynamics`, feet lifting and landing as they will.  The
-clip is :func:`foot_bounds` with each foot's normal force as its sensor last measured it (the
-last physics step of the previous period), or the actuator limits alone (``cop_margin=None``).
+clip is :class:`FootClip` with each foot's normal force as its sensor last measured it (the
+last physics step of the previous period), or the actuator limits alone (``cop_margin=None``);
+with a ``load_response``, also on the loads each command will leave (as the torque controller's
+``predict_foot_load``).
 A run returns what judging it needs (:func:`judge_contact_run`): the controller states at the
 period starts, the efforts, each foot's worst physical-foot margins per period, the phases and
 contact events, and the paper's stage costs Σ T(ΔxᵀQΔx + ΔuᵀRΔu).
@@ -14,7 +16,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from balance_ros.core.control.law import control_torque, foot_bounds
+from balance_ros.core.control.law import FootClip, Schedule
 from balance_ros.core.dynamics.contact import ContactDynamics, ContactState
 from balance_ros.core.model.contact_robot import Phase
 from balance_ros.core.model.robot import PushPoint
@@ -57,28 +59,31 @@ class ContactRun:
 def run_contact_loop(
     dynamics: ContactDynamics, gains: np.ndarray, desired: np.ndarray, desired_efforts: np.ndarray,
     profile: np.ndarray, point: PushPoint | None, start: ContactState, cop_margin: float | None,
+    load_response: np.ndarray | None = None,
 ) -> ContactRun:
     """
     Run the loop for ``profile.shape[1]`` control periods.
 
-    ``profile`` (3 × periods) is the world push force held over each period, applied at ``point``.
+    ``profile`` (3 × periods) is the world push force held over each period, applied at ``point``;
+    ``load_response`` (n_feet × nu) as in :class:`FootClip`.
     """
     robot = dynamics.robot
     spec = robot.spec
-    levers = robot.foot_levers()
+    clip = FootClip(robot.effort_limit, robot.foot_levers(), cop_margin, load_response)
+    schedule = Schedule(gains, desired, desired_efforts)
     names = [c.name for c in robot.contacts]
     limits = [c.limits for c in robot.contacts]
     q_weight, r_weight = np.asarray(spec.state_weight), np.asarray(spec.effort_weight)
     state = start
     normals = _standing_normals(dynamics, start, desired_efforts)
+    previous = desired_efforts  # what the first normals are measured under
     n_periods = profile.shape[1]
     states = [robot.controller_state(state.q, state.v)]
     efforts, margins, phases, events, costs = [], [], [], [], []
     fall = None
     for k in range(n_periods):
         x = states[-1]
-        bounds = foot_bounds(robot.effort_limit, levers, normals, cop_margin)
-        u = control_torque(gains, x, desired, bounds, desired_effort=desired_efforts)
+        u = previous = clip.command(schedule, x, normals, previous)
         error = x - desired
         du = u - desired_efforts
         costs.append(spec.control_period * (error @ (q_weight * error) + du @ (r_weight * du)))

@@ -10,6 +10,12 @@ cap (the torque the sole can carry at body weight) scaled by the normal force th
 force/torque sensor last measured, times a safety margin.  With the ground carrying less than
 body weight the sole can carry proportionally less torque before it tilts, so this keeps the
 centre of pressure on the sole.  ``foot_load`` is that normal force over body weight.
+
+The efforts a command changes move the feet's loads at once (a knee torque that lifts the body
+unloads the feet within the period).  :class:`FootClip` can clip on the loads the command will
+leave instead: each foot's measured normal force plus its load response times the effort change,
+where that is lower (``load_response``, ``ContactDynamics.load_response`` at the upright posture;
+NumPy only).
 """
 
 from __future__ import annotations
@@ -70,6 +76,51 @@ def foot_bounds(effort_limit: np.ndarray, foot_levers: np.ndarray, normals: np.n
         return np.where(on_foot & ~grounded, 0.0, effort_limit)
     return np.where(on_foot, cop_margin * np.minimum(effort_limit, levers.T @ normals),
                     effort_limit)
+
+
+LOAD_PASSES = 2
+"""Clips of a command on the loads the previous clip's command leaves (:class:`FootClip`)."""
+
+
+@dataclass(frozen=True)
+class FootClip:
+    """
+    The clip of a robot on its feet: :func:`foot_bounds`, on the measured or the coming loads.
+
+    ``effort_limit`` (nu,), ``foot_levers`` (n_feet × nu) and ``cop_margin`` as in
+    :func:`foot_bounds`. With a ``load_response`` (n_feet × nu: each foot's normal force change per
+    unit effort change) and the previous command, a command is clipped LOAD_PASSES times more,
+    each foot on the lower of its measured normal force and the one the last clipped command
+    leaves; while every foot is loaded (the response is the standing phase's).
+    """
+
+    effort_limit: np.ndarray
+    foot_levers: np.ndarray
+    cop_margin: float | None
+    load_response: np.ndarray | None = None
+
+    def bounds(self, normals: np.ndarray) -> np.ndarray:
+        """Per-effort bound (nu,) at these normal forces (n_feet,)."""
+        return foot_bounds(self.effort_limit, self.foot_levers, normals, self.cop_margin)
+
+    def command(self, schedule: Schedule, state: np.ndarray, normals: np.ndarray,
+                previous: np.ndarray | None) -> np.ndarray:
+        """
+        Return the clipped u = u_d − K(x − x_d) (nu,) of ``schedule`` at ``state`` (nx,).
+
+        ``normals`` (n_feet,) the measured normal forces, ``previous`` (nu,) the command they were
+        measured under (None: the measured loads alone).
+        """
+        def clipped(loads: np.ndarray) -> np.ndarray:
+            return control_torque(schedule.gains, state, schedule.desired, self.bounds(loads),
+                                  desired_effort=schedule.efforts)
+
+        effort = clipped(normals)
+        if self.load_response is None or previous is None or not np.all(normals > 0.0):
+            return effort
+        for _ in range(LOAD_PASSES):
+            effort = clipped(np.fmin(normals, normals + self.load_response @ (effort - previous)))
+        return effort
 
 
 def control_torque(

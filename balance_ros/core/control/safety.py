@@ -24,8 +24,10 @@ fresh foot wrench, a command paired in time, a finite torque):
   that do not match the labels, a data length that does not match the dimensions, or a
   non-finite gain reject the message (``gains rejected``); the last valid gains stay in use.
 * The command is u = clip(u_d − K(x − x_d)) (``law.control_torque``), clipped per foot
-  (``law.foot_bounds``): each foot's joints to margin × min(limit, lever × that foot's normal
-  force).
+  (``law.FootClip``): each foot's joints to margin × min(limit, lever × that foot's normal
+  force); with ``predict_foot_load``, on the lower of the measured normal force and the one the
+  command will leave (the load response at the upright posture times the change from the
+  previous command).
 * Startup: until valid gains / a valid desired state arrive, the startup table's entry for
   no push (size 0 at the head, direction 0) is used (its K, x_d and u_d), so the robot balances
   from the first joint state without the scheduler.
@@ -74,12 +76,12 @@ fresh foot wrench, a command paired in time, a finite torque):
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 import math
 from typing import Any
 
 from balance_ros.core.control.gain_table import GainTable
-from balance_ros.core.control.law import control_torque, foot_bounds, Schedule
+from balance_ros.core.control.law import FootClip, Schedule
 from balance_ros.core.errors import ConfigError, TableError
 from balance_ros.core.io.interfaces import parse_gain_labels, parse_stamp_label
 from balance_ros.core.model.contact_robot import ContactRobot
@@ -146,6 +148,10 @@ class ControllerSettings(RobotSettings):
         "each foot's joints are clipped to this margin x min(effort limit, sole lever x the "
         "foot's "
         'measured normal force)', Range(0.0, 1.0, open_low=True), dynamic=True)
+    predict_foot_load: bool = setting(
+        False,
+        "clip on the lower of each foot's measured normal force and the one the command will "
+        'leave (its load response at the upright posture x the change from the previous command)')
     foot_load_timeout: int = setting(
         5,
         'a foot wrench stamped more than this many control periods from the joint state is stale',
@@ -259,6 +265,22 @@ def match_gains(labels: Sequence[str], sizes: Sequence[int], data: Sequence[floa
     return matrix[np.ix_(rows, cols)], stamp
 
 
+def foot_clip(model: ContactRobot, cop_margin: float | None,
+              predict_foot_load: bool) -> FootClip:
+    """
+    Return the clip of ``model``'s feet (``law.FootClip``).
+
+    On the measured loads, or with ``predict_foot_load`` also on the ones a command will leave:
+    the load response at the upright posture under its efforts.
+    """
+    statics = Statics(model)
+    upright = statics.upright
+    response = (statics.dynamics.load_response(upright.state, upright.efforts)
+                if predict_foot_load else None)
+    return FootClip(np.asarray(model.effort_limit, dtype=float), model.foot_levers(), cop_margin,
+                    response)
+
+
 def guard_torque(tau: np.ndarray, effort_limit: np.ndarray) -> tuple[np.ndarray, bool]:
     """τ clipped to ±effort limit, or zeros and False if any entry is not finite."""
     tau = np.asarray(tau, dtype=float)
@@ -353,10 +375,12 @@ class SafeController:
         # command entry c is model joint _command_index[c]
         self._command_index = settings.joint_order(model.joint_names).model_indices
         self._limit = np.asarray(model.effort_limit, dtype=float)
-        self._levers = model.foot_levers()
         self._feet = tuple(c.name for c in model.contacts)
         upright = Statics(model).upright.wrenches
         self._upright_normal = np.array([upright[name][2] for name in self._feet])
+        self._clip = foot_clip(model, settings.cop_margin, settings.predict_foot_load)
+        self._previous_command: np.ndarray | None = None
+        """The last command (model order), that the next measured loads are under."""
         self._startup = Schedule(*(np.array(a, dtype=float)
                                    for a in (startup.gains, startup.desired, startup.efforts)))
         self._gains = self._startup.gains.copy()
@@ -386,6 +410,7 @@ class SafeController:
         stay those it was built with).
         """
         self._settings = settings
+        self._clip = replace(self._clip, cop_margin=settings.cop_margin)
 
     @property
     def feet(self) -> tuple[str, ...]:
@@ -548,7 +573,7 @@ class SafeController:
         self._last_stamp = None
         fresh = age < settings.damping_periods * settings.control_period
         velocity = self._last_velocity if fresh else None
-        bounds = self._bounds(self._stale_normals(np.ones(len(self._feet), dtype=bool)))
+        bounds = self._clip.bounds(self._stale_normals(np.ones(len(self._feet), dtype=bool)))
         tau = fallback_torque(settings.fallback, settings.damping, self._active.efforts, velocity,
                               bounds)
         problem = Problem(STALE,
@@ -610,9 +635,6 @@ class SafeController:
         assumed = self._settings.stale_foot_load * self._upright_normal
         return np.where(stale, np.fmin(assumed, self._normal), self._normal)
 
-    def _bounds(self, normals: np.ndarray) -> np.ndarray:
-        return foot_bounds(self._limit, self._levers, normals, self._settings.cop_margin)
-
     def _command(self, stamp: float, state: np.ndarray, schedule: Schedule,
                  events: list[Event]) -> Output:
         timeout = self._settings.foot_load_timeout * self._settings.control_period
@@ -630,12 +652,12 @@ class SafeController:
         else:
             events.append(Cleared(FOOT_STALE))
         with np.errstate(all='ignore'):
-            tau = control_torque(schedule.gains, state, schedule.desired, self._bounds(normals),
-                                 desired_effort=schedule.efforts)
+            tau = self._clip.command(schedule, state, normals, self._previous_command)
         return self._publish(tau, events)
 
     def _publish(self, tau: np.ndarray, events: list[Event]) -> Output:
         safe, finite = guard_torque(tau, self._limit)
+        self._previous_command = safe
         events.append(Cleared(TORQUE_NOT_FINITE) if finite else Problem(
             TORQUE_NOT_FINITE, 'commanded zero torque instead of a non-finite one', error=True,
             values={'torque': np.asarray(tau).tolist()}))

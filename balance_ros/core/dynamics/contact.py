@@ -242,6 +242,29 @@ class ContactDynamics:
             state = replace(state, phase=state.phase - {released},
                             anchors=tuple(a for a in state.anchors if a[0] != released))
 
+    def load_response(self, state: ContactState, efforts: np.ndarray) -> np.ndarray:
+        """
+        Each foot's normal force change per unit effort change (n_feet × nu, contact order).
+
+        At ``state`` held fixed, from ``efforts`` (nu,): the feet's wrenches are affine in the
+        efforts, so unit steps give the response exactly while every foot of the phase stays
+        down (ModelError otherwise); a foot off the ground has a zero row.
+        """
+        robot = self.robot
+
+        def normals(step: np.ndarray) -> np.ndarray:
+            tau = self.generalized_force(state.q, state.v, efforts + step, np.zeros(3), None)
+            _, solved, wrenches = self.solve(state, tau)
+            if solved.phase != state.phase:
+                lifted = sorted(state.phase - solved.phase)
+                raise ModelError(f'{robot.spec.path}: a unit effort step lifts {lifted} off the '
+                                 'ground: no load response there')
+            return np.array([wrenches[c.name][2] if c.name in wrenches else 0.0
+                             for c in robot.contacts])
+
+        base = normals(np.zeros(robot.nu))
+        return np.column_stack([normals(unit) - base for unit in np.eye(robot.nu)])
+
     def impact(
             self, q: np.ndarray, v: np.ndarray, phase: Phase,
             anchors: tuple[tuple[str, pin.SE3], ...]) -> tuple[np.ndarray, dict[str, np.ndarray]]:

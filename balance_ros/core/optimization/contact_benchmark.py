@@ -5,7 +5,9 @@ The largest head push each controller recovers from, by both criteria, beside th
 limits.
 
 Controllers of the form u = clip(u_d − K(x − x_d)), from upright rest with the push at t = 0,
-run on the simulation where feet lift and land (:func:`run_contact_loop`) over SETTLE_HORIZON:
+run on the simulation where feet lift and land (:func:`run_contact_loop`) over SETTLE_HORIZON,
+each with the torque controller's clip (its ``predict_foot_load`` as the model's parameters give
+it):
 
 - ``lqr_upright``: the upright LQR on the constraint manifold, aimed at the push's equilibrium
   (upright for an impulse, the lean under a constant push);
@@ -28,6 +30,7 @@ from typing import Any
 
 from balance_ros.core.control.contact_loop import judge_contact_run, run_contact_loop
 from balance_ros.core.control.gain_table import GainTable, load_table
+from balance_ros.core.control.safety import ControllerSettings, foot_clip
 from balance_ros.core.errors import EquilibriumError
 from balance_ros.core.model.push import force_profile, Push, PushKind
 from balance_ros.core.optimization.benchmark import (
@@ -35,6 +38,7 @@ from balance_ros.core.optimization.benchmark import (
 )
 from balance_ros.core.optimization.config import load_optimize_config
 from balance_ros.core.optimization.contact_rollout import ContactProblems
+from balance_ros.core.parameters import node_settings
 import numpy as np
 
 CASES: dict[str, tuple[PushKind, float]] = {
@@ -59,6 +63,8 @@ class ContactBench:
     tables: dict[PushKind, GainTable]
     controllers: dict[str, Controller]
     cop_margin: float | None
+    load_response: np.ndarray | None
+    """The torque controller's (``safety.foot_clip``: its ``predict_foot_load`` for this model)."""
 
     @property
     def head(self) -> float:
@@ -94,7 +100,10 @@ def load_contact_bench(config_path: str | Path, cop_margin: float | None | str =
     if with_tables:
         controllers['scheduled'] = scheduled
     margin = config.rollout.cop_margin if cop_margin == 'config' else cop_margin
-    return ContactBench(problems, tables, controllers, margin)
+    predict = node_settings(ControllerSettings, 'torque_controller', robot,
+                            str(robot.spec.path)).predict_foot_load
+    return ContactBench(problems, tables, controllers, margin,
+                        foot_clip(robot, margin, predict).load_response)
 
 
 def recovers(bench: ContactBench, controller: Controller, push: Push, criterion: str) -> bool:
@@ -113,7 +122,7 @@ def recovers(bench: ContactBench, controller: Controller, push: Push, criterion:
     profile = force_profile([push], robot.spec.control_period, periods)
     run = run_contact_loop(problems.statics.dynamics, gains, desired, effort, profile,
                            robot.push_point(push.height), problems.statics.upright.state,
-                           bench.cop_margin)
+                           bench.cop_margin, bench.load_response)
     return getattr(judge_contact_run(robot, run), criterion)
 
 
