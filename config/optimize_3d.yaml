@@ -19,7 +19,9 @@ rollout:
 # constant push): one objective and gradient of these 338 gains costs 1.0-1.4 s per start on this
 # machine (4 s horizon), and the lateral budget took 5.5 min for one impulse entry, so it would
 # take about 20 hours for these tables on 2 cores. Here: 8 iterations x 2 rounds, one start (the
-# upright robot) per constant push, and one impulse size.
+# upright robot) per constant push, and impulses of 8 and 12 N.s (12 added on 2026-12-24: pushes
+# past the 8 N.s entry held its gains, and at +-pi/8 fell above 8 N.s, where the upright LQR holds
+# 10).
 optimizer:
   gain_bound_factor: 10.0   # |K| <= 10 x the upright LQR's largest gain of its effort row and block
   smoothness_weight: 1.0e-4
@@ -40,7 +42,7 @@ optimizer:
 tables:
   - kind: impulse
     output: ../gain_tables/3d_impulse.json
-    sizes: [0, 8]
+    sizes: [0, 8, 12]
     heights: [1.0, head]
     directions: [-2.748893571891069, -2.356194490192345, -1.9634954084936207, -1.5707963267948966,
                  -1.1780972450961724, -0.7853981633974483, -0.39269908169872414, 0.0,
