@@ -36,6 +36,7 @@ from balance_ros.core.io.run_analysis import RunRecord
 from balance_ros.core.model.contact_robot import ContactRobot, Phase
 from balance_ros.core.model.push import direction_vector, Push, PushKind
 from balance_ros.core.optimization.evaluation import SETTLE_DRIFT, SETTLE_VELOCITY, SETTLE_WINDOW
+from balance_ros.core.optimization.statics import Statics
 from balance_ros.core.parameters import node_settings, sensor_node_settings
 import numpy as np
 
@@ -234,7 +235,7 @@ def run_policy_loop(robot: ContactRobot, policy: SchedulePolicy, requests: tuple
     pushes, moments, estimates, outputs = [], [], [], []
     controller = controller or node_settings(ControllerSettings, 'torque_controller', robot,
                                              model_file)
-    clip = foot_clip(robot, cop_margin, controller.predict_foot_load)
+    clip = foot_clip(Statics(robot), cop_margin, controller.predict_foot_load)
     previous = None
     foot_ok = True
     sample = sim.sample()

@@ -265,16 +265,14 @@ def match_gains(labels: Sequence[str], sizes: Sequence[int], data: Sequence[floa
     return matrix[np.ix_(rows, cols)], stamp
 
 
-def foot_clip(model: ContactRobot, cop_margin: float | None,
-              predict_foot_load: bool) -> FootClip:
+def foot_clip(statics: Statics, cop_margin: float | None, predict_foot_load: bool) -> FootClip:
     """
-    Return the clip of ``model``'s feet (``law.FootClip``).
+    Return the clip of the feet of ``statics``' robot (``law.FootClip``).
 
     On the measured loads, or with ``predict_foot_load`` also on the ones a command will leave:
     the load response at the upright posture under its efforts.
     """
-    statics = Statics(model)
-    upright = statics.upright
+    model, upright = statics.robot, statics.upright
     response = (statics.dynamics.load_response(upright.state, upright.efforts)
                 if predict_foot_load else None)
     return FootClip(np.asarray(model.effort_limit, dtype=float), model.foot_levers(), cop_margin,
@@ -376,9 +374,10 @@ class SafeController:
         self._command_index = settings.joint_order(model.joint_names).model_indices
         self._limit = np.asarray(model.effort_limit, dtype=float)
         self._feet = tuple(c.name for c in model.contacts)
-        upright = Statics(model).upright.wrenches
+        statics = Statics(model)
+        upright = statics.upright.wrenches
         self._upright_normal = np.array([upright[name][2] for name in self._feet])
-        self._clip = foot_clip(model, settings.cop_margin, settings.predict_foot_load)
+        self._clip = foot_clip(statics, settings.cop_margin, settings.predict_foot_load)
         self._previous_command: np.ndarray | None = None
         """The last command (model order), that the next measured loads are under."""
         self._startup = Schedule(*(np.array(a, dtype=float)

@@ -103,7 +103,7 @@ def load_contact_bench(config_path: str | Path, cop_margin: float | None | str =
     predict = node_settings(ControllerSettings, 'torque_controller', robot,
                             str(robot.spec.path)).predict_foot_load
     return ContactBench(problems, tables, controllers, margin,
-                        foot_clip(robot, margin, predict).load_response)
+                        foot_clip(problems.statics, margin, predict).load_response)
 
 
 def recovers(bench: ContactBench, controller: Controller, push: Push, criterion: str) -> bool:
