@@ -8,7 +8,8 @@ import math
 from pathlib import Path
 
 from balance_ros.core.control.gain_table import GainTable, load_table
-from balance_ros.core.control.law import control_torque, foot_bounds, FootClip, Schedule
+from balance_ros.core.control.law import (
+    control_torque, foot_bounds, FootClip, LOAD_TOLERANCE, Schedule)
 from balance_ros.core.control.lqr_tables import upright_lqr_tables
 from balance_ros.core.control.safety import (
     Cleared, ControllerSettings, DESIRED_REJECTED, FOOT_STALE, GAINS_REJECTED, guard_torque,
@@ -251,6 +252,24 @@ def test_foot_clip_bounds_a_command_by_the_load_it_leaves() -> None:
         schedule, state, normals, previous) == pytest.approx(measured)
     assert FootClip(limit, levers, 0.95, unloading).command(
         schedule, state, normals, None) == pytest.approx(measured)
+
+
+def test_foot_clip_settles_on_the_load_its_own_clipped_joint_leaves() -> None:
+    """
+    A foot whose clipped joint moves its own load is clipped on the load the final command leaves.
+
+    The fixed point of load and clip, not the first few passes towards it.
+    """
+    limit, levers = np.array([100.0, 100.0]), np.array([[0.1, 0.0]])
+    schedule = Schedule(np.eye(2), np.zeros(2), np.zeros(2))  # u = -x
+    state, normals, previous = np.array([-30.0, -50.0]), np.array([200.0]), np.zeros(2)
+    # the foot's own joint unloads it by 2 N, the other by 0.5 N, per N m
+    response = np.array([[-2.0, -0.5]])
+    command = FootClip(limit, levers, 0.95, response).command(schedule, state, normals, previous)
+    # load = 200 - 0.5 x 50 - 2 x (0.95 x 0.1 x load)
+    load = 175.0 / (1.0 + 2.0 * 0.95 * 0.1)
+    assert command == pytest.approx([0.95 * 0.1 * load, 50.0], abs=1e-3)
+    assert normals + response @ command == pytest.approx([load], abs=LOAD_TOLERANCE)
 
 
 # --- the controller ------------------------------------------------------------------------------

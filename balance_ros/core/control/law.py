@@ -78,8 +78,15 @@ def foot_bounds(effort_limit: np.ndarray, foot_levers: np.ndarray, normals: np.n
                     effort_limit)
 
 
-LOAD_PASSES = 2
-"""Clips of a command on the loads the previous clip's command leaves (:class:`FootClip`)."""
+LOAD_PASSES = 20
+"""At most this many clips of a command on the loads the previous clip's command leaves
+(:class:`FootClip`)."""
+LOAD_TOLERANCE = 0.01
+"""N: the clips stop once the loads a command leaves are within this of those it was clipped on.
+Each clip moves the loads by the response of the clipped joints' own change (the 3-D model's
+ankles: 0.2 N per N of load, so 5-6 passes from a 30 N step; two passes left a foot 4 N
+lighter than its clip assumed, and a centre of pressure past the sole, 3 ms into a 24 N push
+at π/8)."""
 
 
 @dataclass(frozen=True)
@@ -89,9 +96,10 @@ class FootClip:
 
     ``effort_limit`` (nu,), ``foot_levers`` (n_feet × nu) and ``cop_margin`` as in
     :func:`foot_bounds`. With a ``load_response`` (n_feet × nu: each foot's normal force change per
-    unit effort change) and the previous command, a command is clipped LOAD_PASSES times more,
-    each foot on the lower of its measured normal force and the one the last clipped command
-    leaves; while every foot is loaded (the response is the standing phase's).
+    unit effort change) and the previous command, a command is clipped again, each foot on the
+    lower of its measured normal force and the one the last clipped command leaves, until those
+    loads agree within LOAD_TOLERANCE (at most LOAD_PASSES clips); while every foot is loaded (the
+    response is the standing phase's).
     """
 
     effort_limit: np.ndarray
@@ -118,8 +126,13 @@ class FootClip:
         effort = clipped(normals)
         if self.load_response is None or previous is None or not np.all(normals > 0.0):
             return effort
+        loads = normals
         for _ in range(LOAD_PASSES):
-            effort = clipped(np.fmin(normals, normals + self.load_response @ (effort - previous)))
+            left = np.fmin(normals, normals + self.load_response @ (effort - previous))
+            if np.all(np.abs(left - loads) <= LOAD_TOLERANCE):
+                break
+            loads = left
+            effort = clipped(loads)
         return effort
 
 
