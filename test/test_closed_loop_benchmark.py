@@ -313,15 +313,15 @@ def test_noisy_readings_run_the_chain_on_the_noisy_running_gate(bench: Bench) ->
     realistic = load_profile(cli.REALISTIC)
     tuned = node_settings(SchedulerSettings, 'gain_scheduler', bench.robot,
                           str(bench.robot.spec.path))
-    assert tuned.running_constant_force > 0
+    assert tuned.running_constant_force and min(tuned.running_constant_force) > 0
     assert scheduler_sensor_settings(tuned, NOMINAL) is tuned
-    ruled = replace(tuned, running_constant_force=0.0, impulse_hold=NOISY_IMPULSE_HOLD)
+    ruled = replace(tuned, running_constant_force=(), impulse_hold=NOISY_IMPULSE_HOLD)
     assert NOISY_IMPULSE_HOLD < tuned.impulse_hold
     assert scheduler_sensor_settings(tuned, realistic) == ruled
     assert scheduler_sensor_settings(tuned, replace(NOMINAL, velocity_noise_revolute=0.01)
                                      ) == ruled
     gate = model_tuning(bench.robot, noisy=True)['gain_scheduler']['running_constant_force']
-    assert 0 < gate < tuned.running_constant_force
+    assert 0 < max(gate) < min(tuned.running_constant_force)
     policy = closed_loop_policy(bench, SUITE, Push(PushKind.CONSTANT, 10.0, bench.head),
                                 realistic)
     assert policy.settings == replace(ruled, running_constant_force=gate)

@@ -100,13 +100,14 @@ def test_3d_chain_clips_on_the_loads_its_commands_leave(repo_root: Path) -> None
 
 def test_3d_running_gate_serves_the_hypothesis_at_stake(repo_root: Path) -> None:
     """
-    On the 3-D gate (config/tuning/3d.yaml) a 26 N constant and a 3.5 N·s head push hold.
+    On the 3-D gates (config/tuning/3d.yaml) 26 and 40 N constant and 3.5 N·s head pushes hold.
 
-    The constant push forward, the impulse to the right, both by the physical criterion. The force
-    estimate reads a step at 1.27 x its size in its first sample: at a 30 N gate the constant push
-    passes it, runs 0.15 s on the impulse table with an upright target, and an ankle pitch leaves
-    its limit; at a 60 N gate the impulse (35 N for 0.1 s) runs on the constant table at its
-    force, whose lean slips the left foot within 10 ms.
+    The constant pushes forward and at 3 pi/8, the impulse to the right, all by the physical
+    criterion. The force estimate reads a step at 1.27 x its size in its first sample: at a 30 N
+    gate the 26 N push passes it, runs 0.15 s on the impulse table with an upright target, and an
+    ankle pitch leaves its limit; so does the 40 N push at 3 pi/8 at a 38 N gate, which the gate
+    there (60 N) keeps on the constant table. At a 60 N gate to the right the impulse (35 N for
+    0.1 s) runs on the constant table at its force, whose lean slips the left foot within 10 ms.
     """
     model = robot('3d')
     tables = [load_table(repo_root / 'gain_tables' / f'3d_{k}.json', model)
@@ -114,18 +115,21 @@ def test_3d_running_gate_serves_the_hypothesis_at_stake(repo_root: Path) -> None
     settings = node_settings(SchedulerSettings, 'gain_scheduler', model, str(model.spec.path))
     head = model.head_height()
     constant = (PushRequest.of(int(0.2e9), PushWrench(26.0, head, 0.0)),)
+    oblique = (PushRequest.of(int(0.2e9), PushWrench(40.0, head, 3 * math.pi / 8)),)
     impulse = (PushRequest.of(int(0.2e9), PushWrench(35.0, head, math.pi / 2)),
                PushRequest.of(int(0.3e9), PushWrench(0.0, 0.0, 0.0)))
 
-    def held(requests: tuple[PushRequest, ...], gate: float) -> bool:
-        scheduler = suite_scheduler(model, *tables, replace(settings, running_constant_force=gate))
+    def held(requests: tuple[PushRequest, ...], gates: tuple[float, ...]) -> bool:
+        scheduler = suite_scheduler(model, *tables,
+                                    replace(settings, running_constant_force=gates))
         run = run_policy_loop(model, scheduler, requests, 1.2)
         return run.fall is None and run.foot_ok
 
-    gate = settings.running_constant_force
-    assert held(constant, gate) and held(impulse, gate)
-    assert not held(constant, 30.0)
-    assert not held(impulse, 60.0)
+    gates = settings.running_constant_force
+    assert held(constant, gates) and held(oblique, gates) and held(impulse, gates)
+    assert not held(constant, (30.0,))
+    assert not held(oblique, (38.0,))
+    assert not held(impulse, (60.0,))
 
 
 def test_a_push_beyond_the_tables_topples_the_robot(sagittal_model: RobotModel,

@@ -11,7 +11,9 @@ from pathlib import Path
 
 from balance_ros.core.control.gain_table import GainTable, load_table
 from balance_ros.core.control.lqr_tables import upright_lqr_tables
-from balance_ros.core.control.scheduling import GainScheduler, SchedulerSettings, TableSchedule
+from balance_ros.core.control.scheduling import (
+    GainScheduler, running_gate, SchedulerSettings, TableSchedule,
+)
 from balance_ros.core.errors import ConfigError, TableError
 from balance_ros.core.io.interfaces import PushEstimate
 from balance_ros.core.model.contact_robot import ContactRobot
@@ -101,7 +103,7 @@ def test_a_weak_running_push_is_served_as_constant_until_its_force_exceeds_the_g
     running impulse, even once the force falls back (a released impulse's decaying estimate);
     the next push starts afresh, and gate 0 gives the impulse table always.
     """
-    scheduler = _scheduler(sagittal, tables, running_constant_force=30.0)
+    scheduler = _scheduler(sagittal, tables, running_constant_force=(30.0,))
     impulse, constant = tables[PushKind.IMPULSE], tables[PushKind.CONSTANT]
     onset = 1.0
 
@@ -118,9 +120,32 @@ def test_a_weak_running_push_is_served_as_constant_until_its_force_exceeds_the_g
         _assert_lookup(schedule, impulse, max(force * 0.1, 0.2), 1.2, math.pi)
         assert schedule.reason == 'impulse running'
     _assert_lookup(running(2.01, 12.0, start=2.0), constant, 12.0, 1.2, math.pi)
-    never = _scheduler(sagittal, tables, running_constant_force=0.0)
+    never = _scheduler(sagittal, tables, running_constant_force=())
     _assert_lookup(never.schedule(_estimate(1.01, PushKind.IMPULSE, 0.2, 1.2, 0.0, force=2.0,
                                             elapsed=0.01)), impulse, 0.2, 1.2, 0.0)
+
+
+def test_the_running_gate_is_linear_around_the_circle_between_its_directions() -> None:
+    """N gates stand at the directions 2 pi i / n; one gate is every direction's; none is 0."""
+    gates = (10.0, 20.0, 30.0, 40.0)  # at 0, pi/2, pi, 3 pi/2
+    for direction, gate in ((0.0, 10.0), (math.pi / 4, 15.0), (math.pi, 30.0),
+                            (-math.pi / 4, 25.0), (7 * math.pi / 4, 25.0),
+                            (2 * math.pi + math.pi / 2, 20.0), (-math.pi, 30.0)):
+        assert running_gate(gates, direction) == pytest.approx(gate), direction
+    assert running_gate((38.0,), 1.234) == pytest.approx(38.0)
+    assert running_gate((), 0.5) == 0.0
+
+
+def test_a_running_push_meets_the_gate_of_its_direction(sagittal: ContactRobot,
+                                                        tables: dict) -> None:
+    """Gates 40 N forward and 25 N backward: a running 30 N push is constant forward only."""
+    impulse, constant = tables[PushKind.IMPULSE], tables[PushKind.CONSTANT]
+    scheduler = _scheduler(sagittal, tables, running_constant_force=(40.0, 25.0))
+    for onset, direction, table, size in ((1.0, 0.0, constant, 30.0),
+                                          (2.0, math.pi, impulse, 3.0)):
+        schedule = scheduler.schedule(_estimate(onset + 0.01, PushKind.IMPULSE, 3.0, 1.2,
+                                                direction, force=30.0, elapsed=0.01))
+        _assert_lookup(schedule, table, size, 1.2, direction)
 
 
 def test_ended_impulse_is_held_then_expires(sagittal: ContactRobot, tables: dict) -> None:

@@ -300,8 +300,12 @@ def test_estimator_and_scheduler_apply_their_dynamic_parameters(default_context:
         assert not result.successful and 'must be at most onset_threshold (8.0)' in result.reason
         assert estimator._estimator.settings.release_threshold == 2.5
         assert scheduler.set_parameters([Parameter('running_constant_force',
-                                                   value=25.0)])[0].successful
-        assert scheduler._scheduler.settings.running_constant_force == 25.0
+                                                   value=[25.0, 30.0])])[0].successful
+        assert scheduler._scheduler.settings.running_constant_force == (25.0, 30.0)
+        result = scheduler.set_parameters([Parameter('running_constant_force',
+                                                     value=[25.0, -1.0])])[0]
+        assert not result.successful and 'each element a finite number >= 0' in result.reason
+        assert scheduler._scheduler.settings.running_constant_force == (25.0, 30.0)
         assert not scheduler.set_parameters([Parameter('impulse_table', value='other.json')
                                              ])[0].successful
     finally:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
+from typing import Any
 
 from balance_ros.core.parameters import COMMON
 from balance_ros.core.settings import RobotSettings
@@ -85,6 +86,11 @@ def test_the_lateral_file_names_its_feet_joints_and_rate(repo_root: Path) -> Non
         'ros__parameters']['topics']
 
 
+def _typed(value: Any) -> Any:
+    """Return a YAML value as its settings field holds it (a list as a tuple)."""
+    return tuple(value) if isinstance(value, list) else value
+
+
 @pytest.mark.parametrize('model', [case.name for case in CASES])
 def test_a_tuning_file_sets_its_models_measured_values(repo_root: Path, model: str) -> None:
     """
@@ -108,13 +114,15 @@ def test_a_tuning_file_sets_its_models_measured_values(repo_root: Path, model: s
         cls = NODE_SETTINGS[node]
         settings = node_settings(cls, node, robot(model), 'm.yaml')
         for name, value in values.items():
-            assert value != getattr(cls(), name), (node, name)
+            typed = _typed(value)
+            assert typed != getattr(cls(), name), (node, name)
             assert doc[node]['ros__parameters'][name] == value
-            assert getattr(settings, name) == value
+            assert getattr(settings, name) == typed
     scheduler = node_settings(SchedulerSettings, 'gain_scheduler', robot(model), 'm.yaml')
-    for name in ('running_constant_force', 'release_blend'):
-        default = getattr(SchedulerSettings(), name)
-        assert getattr(scheduler, name) == tuned.get('gain_scheduler', {}).get(name, default)
+    gate = tuple(tuned.get('gain_scheduler', {}).get('running_constant_force', ()))
+    assert scheduler.running_constant_force == gate
+    assert scheduler.release_blend == tuned.get('gain_scheduler', {}).get(
+        'release_blend', SchedulerSettings().release_blend)
 
 
 @pytest.mark.parametrize('model', [case.name for case in CASES])
@@ -141,12 +149,12 @@ def test_noisy_tuning_reaches_a_noisy_profile_only(repo_root: Path, model: str) 
         assert sensor_node_settings(cls, node, robot(model), 'm.yaml', NOMINAL) == own
         ruled = rule(own, realistic)
         settings = sensor_node_settings(cls, node, robot(model), 'm.yaml', realistic)
-        values = noisy.get(node, {})
+        values = {name: _typed(value) for name, value in noisy.get(node, {}).items()}
         for name in (f.name for f in dataclasses.fields(cls)):
             assert getattr(settings, name) == values.get(name, getattr(ruled, name)), name
         for name, value in values.items():
             assert value != getattr(ruled, name), (node, name)
-            assert doc[node]['ros__parameters'][name] != value, (node, name)
+            assert _typed(doc[node]['ros__parameters'][name]) != value, (node, name)
 
 
 @pytest.mark.parametrize('text, problem', [
@@ -156,15 +164,23 @@ def test_noisy_tuning_reaches_a_noisy_profile_only(repo_root: Path, model: str) 
     ('model: sagittal\ngain_scheduler: {hold: 1.0}\n',
      "gain_scheduler: unknown field(s) ['hold']"),
     ('model: sagittal\ngain_scheduler: {joints: [a]}\n', 'unknown field(s)'),
-    ('model: sagittal\ngain_scheduler: {running_constant_force: forty}\n',
-     "gain_scheduler.running_constant_force: 'forty' is not a float"),
-    ('model: sagittal\ngain_scheduler: {running_constant_force: -1.0}\n',
-     "gain_scheduler: parameter 'running_constant_force' = -1.0: must be a finite number >= 0"),
+    ('model: sagittal\ngain_scheduler: {release_blend: forty}\n',
+     "gain_scheduler: parameter 'release_blend' = 'forty': must be a float"),
+    ('model: sagittal\ngain_scheduler: {release_blend: -1.0}\n',
+     "gain_scheduler: parameter 'release_blend' = -1.0: must be a finite number >= 0"),
+    ('model: sagittal\ngain_scheduler: {running_constant_force: 40.0}\n',
+     "gain_scheduler: parameter 'running_constant_force' = 40.0: must be a list"),
+    ('model: sagittal\ngain_scheduler: {running_constant_force: [40.0, forty]}\n',
+     "gain_scheduler: parameter 'running_constant_force' = 'forty': must be a float"),
+    ('model: sagittal\ngain_scheduler: {running_constant_force: [40.0, -1.0]}\n',
+     "gain_scheduler: parameter 'running_constant_force' = (40.0, -1.0): must be a list, each "
+     'element a finite number >= 0'),
     ('model: [sagittal\n', 'not valid YAML'),
     ('model: sagittal\nnoisy_readings: {planner: {x: 1}}\n',
      "noisy_readings: unknown field(s) ['planner']"),
     ('model: sagittal\nnoisy_readings: {gain_scheduler: {running_constant_force: forty}}\n',
-     "noisy_readings: gain_scheduler.running_constant_force: 'forty' is not a float"),
+     "noisy_readings: gain_scheduler: parameter 'running_constant_force' = 'forty': must be a "
+     'list'),
     ('model: sagittal\nnoisy_readings: [1]\n', 'noisy_readings: must be a mapping'),
 ])
 def test_a_bad_tuning_file_is_refused_naming_it(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,

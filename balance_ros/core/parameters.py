@@ -27,7 +27,7 @@ from balance_ros.core.io.recording import PlayerSettings, RecorderSettings
 from balance_ros.core.model.contact_robot import ContactRobot
 from balance_ros.core.model.push import PushKind
 from balance_ros.core.model.spec import checked_mapping, read_yaml
-from balance_ros.core.settings import RobotSettings
+from balance_ros.core.settings import coerce, field_types, RobotSettings
 
 T = TypeVar('T')
 
@@ -65,12 +65,6 @@ def tuning_file(robot: ContactRobot) -> Path:
     return robot.spec.path.parent.parent / TUNING_DIR / f'{robot.name}.yaml'
 
 
-def _same_type(value: Any, default: Any) -> bool:
-    if isinstance(default, float):
-        return isinstance(value, (int, float)) and not isinstance(value, bool)
-    return type(value) is type(default)
-
-
 NOISY_READINGS = 'noisy_readings'
 """The tuning file's section of the values measured for noisy joint readings, by node."""
 
@@ -83,16 +77,13 @@ def _tuned_nodes(raw: Any, where: str) -> dict[str, dict[str, Any]]:
         cls = NODE_SETTINGS[node]
         fields = {f.name: f for f in dataclasses.fields(cls) if f.name not in common}
         checked_mapping(values, f'{where}: {node}', (), tuple(fields))
-        for name, value in values.items():
-            default = fields[name].default
-            if not _same_type(value, default):
-                raise ConfigError(f'{where}: {node}.{name}: {value!r} is not a '
-                                  f'{type(default).__name__}')
+        hints = field_types(cls)
         try:
-            cls(**values)
+            typed = {name: coerce(name, hints[name], value) for name, value in values.items()}
+            cls(**typed)
         except ConfigError as exc:
             raise ConfigError(f'{where}: {node}: {exc}') from exc
-        tuning[node] = dict(values)
+        tuning[node] = typed
     return tuning
 
 

@@ -10,6 +10,7 @@ ConfigError that names the parameter.
 
 from __future__ import annotations
 
+import array
 from collections.abc import Sequence
 import dataclasses
 import functools
@@ -74,18 +75,60 @@ def field_types(cls: type) -> dict[str, Any]:
     return typing.get_type_hints(cls)
 
 
+def element_type(hint: Any) -> tuple[Any, bool]:
+    """
+    Return a settings field's scalar type and whether the field is a tuple.
+
+    Of them (optional fields unwrapped).
+    """
+    args = typing.get_args(hint)
+    if type(None) in args:
+        hint = next(a for a in args if a is not type(None))
+    if typing.get_origin(hint) is tuple:
+        return typing.get_args(hint)[0], True
+    return hint, False
+
+
+def coerce(name: str, hint: Any, value: Any) -> Any:
+    """
+    Return a parameter value as the settings field's type.
+
+    (ints accepted for floats, lists as tuples; rclpy gives a double array as an array.array).
+    """
+    scalar, listed = element_type(hint)
+    if listed:
+        if not isinstance(value, (list, tuple, array.array)):
+            raise ConfigError(f"parameter '{name}' = {value!r}: must be a list")
+        return tuple(coerce(name, scalar, v) for v in value)
+    if scalar is float and isinstance(value, (int, float)) and not isinstance(value, bool):
+        return float(value)
+    if scalar in (int, bool, str) and type(value) is scalar:
+        return value
+    raise ConfigError(
+        f"parameter '{name}' = {value!r}: must be a {getattr(scalar, '__name__', scalar)}")
+
+
 @dataclasses.dataclass(frozen=True)
 class Settings:
-    """Base of the settings classes: every field with a range must lie in it."""
+    """Base of the settings classes: every field with a range lies in it (a tuple's elements)."""
 
     def __post_init__(self) -> None:
         types = field_types(type(self))
         for field in dataclasses.fields(self):
             within = field.metadata.get('range')
-            if within is not None:
-                value, integer = getattr(self, field.name), types[field.name] is int
+            if within is None:
+                continue
+            value = getattr(self, field.name)
+            scalar, listed = element_type(types[field.name])
+            integer = scalar is int
+            what = 'an integer' if integer else 'a finite number'
+            if listed:
+                require(isinstance(value, tuple) and all(within.contains(v, integer)
+                                                         for v in value),
+                        field.name, value, f'must be a list, each element {what} {within}')
+            else:
                 require(within.contains(value, integer), field.name, value,
-                        f"must be {'an integer' if integer else 'a finite number'} {within}")
+                        f'must be {what} {within}')
 
 
 POSITIVE = Range(0.0, open_low=True)

@@ -18,13 +18,12 @@ import math
 import os
 from pathlib import Path
 import sys
-import typing
 from typing import Any, Generic, TYPE_CHECKING, TypeVar
 
 from balance_ros.core.errors import BalanceError, ConfigError
 from balance_ros.core.io import interfaces
 from balance_ros.core.io.recording import LATCHED_QOS, SUITE_QOS
-from balance_ros.core.settings import field_types, Range, RobotSettings
+from balance_ros.core.settings import coerce, element_type, field_types, Range, RobotSettings
 from balance_ros.nodes.signals import ShutdownOnSignal
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import (
@@ -70,41 +69,8 @@ INT64_MAX = 2**63 - 1
 """The upper end of an integer parameter's range when its settings range has none."""
 
 
-def _element(hint: Any) -> tuple[Any, bool]:
-    """
-    Return a settings field's scalar type and whether the field is a tuple.
-
-    Of them (optional fields unwrapped).
-    """
-    args = typing.get_args(hint)
-    if type(None) in args:
-        hint = next(a for a in args if a is not type(None))
-    if typing.get_origin(hint) is tuple:
-        return typing.get_args(hint)[0], True
-    return hint, False
-
-
-def _coerce(name: str, hint: Any, value: Any) -> Any:
-    """
-    Return a parameter value as the settings field's type.
-
-    (ints accepted for floats, lists as tuples).
-    """
-    scalar, array = _element(hint)
-    if array:
-        if not isinstance(value, (list, tuple)):
-            raise ConfigError(f"parameter '{name}' = {value!r}: must be a list")
-        return tuple(_coerce(name, scalar, v) for v in value)
-    if scalar is float and isinstance(value, (int, float)) and not isinstance(value, bool):
-        return float(value)
-    if scalar in (int, bool, str) and type(value) is scalar:
-        return value
-    raise ConfigError(
-        f"parameter '{name}' = {value!r}: must be a {getattr(scalar, '__name__', scalar)}")
-
-
 def _parameter_type(hint: Any) -> Parameter.Type:
-    scalar, array = _element(hint)
+    scalar, array = element_type(hint)
     return (ARRAY_TYPES if array else PARAMETER_TYPES)[scalar]
 
 
@@ -120,7 +86,7 @@ def _descriptor(field: dataclasses.Field, hint: Any) -> ParameterDescriptor:
     within: Range | None = field.metadata['range']
     if within is not None:
         descriptor.additional_constraints = str(within)
-        if _element(hint)[0] is int:
+        if element_type(hint)[0] is int:
             high = INT64_MAX if math.isinf(within.high) else int(within.high)
             descriptor.integer_range = [
                 IntegerRange(from_value=int(within.low), to_value=high, step=0)
@@ -154,7 +120,7 @@ def read_settings(node: Node, cls: type[T], apply: Callable[[T], None] | None = 
         initial = list(default) if isinstance(default, tuple) else default
         value = node.declare_parameter(field.name, initial,
                                        ParameterDescriptor(dynamic_typing=True)).value
-        values[field.name] = _coerce(field.name, hints[field.name], value)
+        values[field.name] = coerce(field.name, hints[field.name], value)
     settings = cls(**values)
     for field in fields:
         value, hint = values[field.name], hints[field.name]
@@ -200,7 +166,7 @@ class _Reconfiguration(Generic[T]):
         Of ``parameters`` (ConfigError if they refuse them).
         """
         changes = {
-            p.name: _coerce(p.name, self._hints[p.name], p.value)
+            p.name: coerce(p.name, self._hints[p.name], p.value)
             for p in parameters if p.name in self._hints
         }
         return dataclasses.replace(self._settings, **changes) if changes else self._settings

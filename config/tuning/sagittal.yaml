@@ -4,12 +4,12 @@
 model: sagittal
 gain_scheduler:
   # A push at most this strong (N, force estimate) is scheduled on the constant table while it
-  # runs unclassified. Chosen by sweeping it against the suite column of
+  # runs unclassified: one gate for both directions. Chosen by sweeping it against the suite column of
   # `python benchmarks/recovery.py` on gain_tables/sagittal_*.json (README, "the ambiguous
   # 0.15 s"): 30 N holds constant pushes to 29 N, 40 N to 31 / 31.5 N with every impulse as
   # before, 45 N and above lose 3.5 N·s impulses (35 N for 0.1 s on constant gains) and gain no
   # constant push (32-34 N fail on those gains).
-  running_constant_force: 40.0
+  running_constant_force: [40.0]
   # After a constant push ends, move from its last schedule to the no-push one over this time
   # (s). Measured on bags/constant_series and single head pushes held 3 s, then released
   # (closed-loop chain, shipped tables): at once, every release from 18 N put the centre of
@@ -28,4 +28,4 @@ noisy_readings:
     # running gate"): with no gate constant pushes held to 17 / 18 N (forward / backward); 25 N
     # holds them to 20 N, 30 and 35 N to 24 N both ways (35 N: 25 N backward), with the impulses
     # forward as with none; 30 N keeps more of the impulses backward by the physical criterion.
-    running_constant_force: 30.0
+    running_constant_force: [30.0]

@@ -285,7 +285,7 @@ class GainTable:
         axis = self.directions
         wrapped = math.remainder(direction, 2 * math.pi)
         if axis.size >= 3:
-            return _bracket_periodic(axis, wrapped)
+            return periodic_weights(axis, wrapped)
         distances = [abs(math.remainder(wrapped - a, 2 * math.pi)) for a in axis]
         nearest = int(np.argmin(distances))
         if distances[nearest] > 1e-6:
@@ -362,7 +362,12 @@ def _bracket(axis: np.ndarray, value: float, name: str,
     return [(lower, 1.0 - t), (upper, t)]
 
 
-def _bracket_periodic(axis: np.ndarray, value: float) -> list[tuple[int, float]]:
+def periodic_weights(axis: np.ndarray, value: float) -> list[tuple[int, float]]:
+    """
+    Return linear interpolation weights around the circle: the angles of ``axis`` about ``value``.
+
+    ``axis``: (n,) angles (rad, any order, n >= 1); pairs (index into ``axis``, weight).
+    """
     angles = np.mod(axis, 2 * math.pi)
     order = np.argsort(angles)
     angles = angles[order]

@@ -2,7 +2,7 @@
 Gain scheduling (paper II-C): the table controller for the current or the last detected push.
 
 No push known: the impulse table at size 0 (at ``rest_height``, forward).  A push that runs, not
-yet classified: the constant table at its force while that has stayed within
+yet classified: the constant table at its force while that has stayed within its direction's
 ``running_constant_force``, else the impulse table at its running impulse.  An impulse, once it
 has ended and for ``impulse_hold`` seconds: the impulse table at its size, height and direction.
 A constant push: the constant table at its size, height and direction; once it has ended, the
@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
-from balance_ros.core.control.gain_table import GainTable
+from balance_ros.core.control.gain_table import GainTable, periodic_weights
 from balance_ros.core.control.law import Schedule
 from balance_ros.core.dynamics.profile import RobotProfile
 from balance_ros.core.errors import ConfigError, TableError
@@ -45,15 +45,17 @@ class SchedulerSettings(RobotSettings):
         'long enough for the slowest recovery in the tables (switching to the no-push gains '
         'mid-recovery can topple a robot that the impulse gains would have brought back)',
         NON_NEGATIVE, dynamic=True)
-    running_constant_force: float = setting(
-        0.0,
+    running_constant_force: tuple[float, ...] = setting(
+        (),
         'a push running and not yet classified is scheduled on the constant table at its force '
-        'while its force estimate has stayed at most this (N), and from its first estimate above '
-        'it until it ends on the impulse table at the running impulse (the larger of force x '
-        '0.1 s and the impulse so far): a weak push is served as the constant push it may be, '
-        'which needs its lean at once, while an impulse that weak still recovers on those gains; '
-        "a stronger one as the impulse it may be (0: the impulse table always; a model's value "
-        'is measured, config/tuning/<model>.yaml)',
+        'while its force estimate has stayed at most this gate (N) at its estimated direction, '
+        'and from its first estimate above it until it ends on the impulse table at the running '
+        'impulse (the larger of force x 0.1 s and the impulse so far): a weak push is served as '
+        'the constant push it may be, which needs its lean at once, while an impulse that weak '
+        'still recovers on those gains; a stronger one as the impulse it may be. n gates for the '
+        'directions 0, 2 pi/n, ..., 2 pi (n - 1)/n (rad, the push direction), linear around the '
+        'circle between them; one gate: every direction; empty: the impulse table always (a '
+        "model's values are measured, config/tuning/<model>.yaml)",
         NON_NEGATIVE, dynamic=True)
     release_blend: float = setting(
         0.0,
@@ -76,19 +78,32 @@ the no-push gains calm: held 0.5, 1, 1.5 or 3 s (the longest tried), 31 or 32 of
 recover (README)."""
 
 
+def running_gate(gates: tuple[float, ...], direction: float) -> float:
+    """
+    Return the running gate (N) at a push direction (rad).
+
+    ``gates``: (n,) the gates at the directions 2 pi i / n, linear around the circle between them
+    (``running_constant_force``); empty: 0, no push is served as constant while it runs.
+    """
+    if not gates:
+        return 0.0
+    axis = 2 * np.pi * np.arange(len(gates)) / len(gates)
+    return sum(weight * gates[i] for i, weight in periodic_weights(axis, direction))
+
+
 def scheduler_sensor_settings(settings: SchedulerSettings,
                               profile: RobotProfile) -> SchedulerSettings:
     """
     Return ``settings`` for the joint readings of a robot profile.
 
-    For noisy readings no running gate (``running_constant_force`` 0: their filtered force rises
-    over 40-50 ms, so a model's gate for exact readings runs strong impulses on constant gains
-    for longer; a model's gate measured for noisy readings is its tuning file's,
+    For noisy readings no running gate (``running_constant_force`` empty: their filtered force
+    rises over 40-50 ms, so a model's gate for exact readings runs strong impulses on constant
+    gains for longer; a model's gate measured for noisy readings is its tuning file's,
     ``parameters.sensor_node_settings``) and NOISY_IMPULSE_HOLD.  Unchanged for exact readings.
     """
     if not profile.noisy_readings:
         return settings
-    return replace(settings, running_constant_force=0.0, impulse_hold=NOISY_IMPULSE_HOLD)
+    return replace(settings, running_constant_force=(), impulse_hold=NOISY_IMPULSE_HOLD)
 
 
 @dataclass(frozen=True)
@@ -158,9 +173,9 @@ class GainScheduler:
         """
         Return this scheduler for estimates that know a running push's kind (an oracle's).
 
-        Its ``running_constant_force`` 0: a running impulse is then an impulse, not ambiguous.
+        Its ``running_constant_force`` empty: a running impulse is then an impulse, not ambiguous.
         """
-        return GainScheduler(self.model, replace(self.settings, running_constant_force=0.0),
+        return GainScheduler(self.model, replace(self.settings, running_constant_force=()),
                              self._tables[PushKind.IMPULSE], self._tables[PushKind.CONSTANT])
 
     def rest(self, reason: str = 'no push') -> TableSchedule:
@@ -239,11 +254,12 @@ class GainScheduler:
             f'({blend - (estimate.stamp - since):.2f} s left)')
 
     def _serves_constant(self, estimate: PushEstimate) -> bool:
-        """Whether a running push's force estimate has stayed within ``running_constant_force``."""
+        """Whether a running push's force estimate has stayed within its running gate."""
         onset = estimate.stamp - estimate.elapsed
         if self._running is None or abs(self._running[0] - onset) > 1e-6:
             self._running = (onset, False)
-        if estimate.force > self.settings.running_constant_force:
+        if estimate.force > running_gate(self.settings.running_constant_force,
+                                         estimate.direction):
             self._running = (onset, True)
         return not self._running[1]
 
