@@ -19,6 +19,7 @@ import time
 
 from balance_ros.core.io import interfaces
 from balance_ros.core.io.bag_io import BagReader
+from balance_ros.nodes.signals import STACK_SIGNAL
 from balance_ros.tools.demo import REPO
 import pytest
 import rclpy
@@ -104,6 +105,28 @@ def _wait_until_caught(process: subprocess.Popen, numbers: tuple[int, ...],
         time.sleep(0.005)
 
 
+def _exit_codes(processes: dict[str, subprocess.Popen], tmp_path: Path,
+                timeout: float) -> dict[str, int]:
+    """
+    Return each process's exit status once all have exited, within ``timeout`` s in all.
+
+    A process still running then is asked for its threads' stacks (``signals.STACK_SIGNAL``, to
+    its log), killed with the rest of the group, and the test fails with that log.
+    """
+    deadline = time.monotonic() + timeout
+    codes = {}
+    for name, process in processes.items():
+        try:
+            codes[name] = process.wait(timeout=max(deadline - time.monotonic(), 0.1))
+        except subprocess.TimeoutExpired:
+            process.send_signal(STACK_SIGNAL)
+            time.sleep(1.0)
+            os.killpg(next(iter(processes.values())).pid, signal.SIGKILL)
+            pytest.fail(f'{name} had not exited {timeout:g} s after the signals; its log, '
+                        f"with its threads' stacks:\n{(tmp_path / f'{name}.log').read_text()}")
+    return codes
+
+
 def _wait_for(path: Path, text: str, timeout: float) -> None:
     """Until a log file holds a text."""
     deadline = time.monotonic() + timeout
@@ -137,7 +160,7 @@ def test_two_signals_to_the_group_end_every_node_cleanly(
     else:
         time.sleep(SECOND_SIGNAL_AFTER)
     os.killpg(group, number)
-    codes = {name: process.wait(timeout=60.0) for name, process in processes.items()}
+    codes = _exit_codes(processes, tmp_path, 60.0)
     logs = {name: (tmp_path / f'{name}.log').read_text() for name in processes}
     assert codes == dict.fromkeys(processes, 0), (codes, logs)
     for name, log in logs.items():
